@@ -1,0 +1,81 @@
+"""The context encoder q(z | c): one Gaussian factor per transition, multiplied into a posterior.
+
+PEARL's inference network maps every context transition (s, a, r[, s']) independently to a diagonal
+Gaussian factor N(mu_n, var_n); the posterior over the task variable z is proportional to the product
+of the factors, which is again Gaussian with precision-weighted mean. Shapes are batched as
+``[tasks, transitions, dim]`` so that one forward pass serves a whole meta-batch.
+"""
+
+from __future__ import annotations
+
+import torch as th
+from torch import nn
+from torch.nn import functional as F
+
+DEFAULT_ENCODER_NET_ARCH = (200, 200, 200)
+VARIANCE_FLOOR = 1e-7
+
+
+def product_of_gaussians(means: th.Tensor, variances: th.Tensor, dim: int = -2) -> tuple[th.Tensor, th.Tensor]:
+    """Multiply independent diagonal Gaussian factors along ``dim``.
+
+    The product of N(mu_n, var_n) is proportional to N(mu, var) with
+    ``1 / var = sum_n 1 / var_n`` and ``mu = var * sum_n mu_n / var_n``.
+
+    :param means: factor means, e.g. ``[tasks, transitions, latent_dim]``.
+    :param variances: factor variances (positive), same shape as ``means``.
+    :param dim: the factor axis that is reduced.
+    :return: the posterior ``(mean, variance)`` with ``dim`` removed.
+    """
+    precisions = 1.0 / variances.clamp_min(VARIANCE_FLOOR)
+    variance = 1.0 / precisions.sum(dim=dim)
+    mean = variance * (means * precisions).sum(dim=dim)
+    return mean, variance
+
+
+def kl_to_standard_normal(mean: th.Tensor, variance: th.Tensor) -> th.Tensor:
+    """KL( N(mean, diag(variance)) || N(0, I) ), element-wise per latent dimension (not summed)."""
+    return 0.5 * (variance + mean.pow(2) - 1.0 - variance.log())
+
+
+class ContextEncoder(nn.Module):
+    """MLP mapping each context transition to the mean and variance of its Gaussian factor.
+
+    :param context_dim: size of one flattened transition (obs + action + reward [+ next obs]).
+    :param latent_dim: size of the task variable z.
+    :param net_arch: hidden layer sizes (the PEARL paper's 3 x 200 by default).
+    :param activation_fn: hidden activation.
+    """
+
+    def __init__(
+        self,
+        context_dim: int,
+        latent_dim: int,
+        net_arch: tuple[int, ...] | list[int] = DEFAULT_ENCODER_NET_ARCH,
+        activation_fn: type[nn.Module] = nn.ReLU,
+    ):
+        super().__init__()
+        if latent_dim < 1:
+            raise ValueError(f"latent_dim must be >= 1, got {latent_dim}.")
+        layers: list[nn.Module] = []
+        in_features = context_dim
+        for width in net_arch:
+            layers += [nn.Linear(in_features, width), activation_fn()]
+            in_features = width
+        layers.append(nn.Linear(in_features, 2 * latent_dim))
+        self.net = nn.Sequential(*layers)
+        self.context_dim = context_dim
+        self.latent_dim = latent_dim
+
+    def factors(self, context: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Per-transition factors ``(means, variances)``, each ``[..., transitions, latent_dim]``."""
+        if context.shape[-1] != self.context_dim:
+            raise ValueError(
+                f"Context transitions have {context.shape[-1]} features, the encoder expects {self.context_dim}."
+            )
+        mean, raw_variance = self.net(context).chunk(2, dim=-1)
+        return mean, F.softplus(raw_variance).clamp_min(VARIANCE_FLOOR)
+
+    def posterior(self, context: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """The product-of-Gaussians posterior ``(mean, variance)``, each ``[..., latent_dim]``."""
+        return product_of_gaussians(*self.factors(context))

@@ -1,0 +1,591 @@
+"""PEARL (Rakelly et al. 2019) and RBF-PEARL as a Stable-Baselines3 off-policy algorithm."""
+
+from __future__ import annotations
+
+import io
+import pathlib
+import warnings
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from torch.nn import functional as F
+
+from sb3_pearl.buffers import MultiTaskReplayBuffer
+from sb3_pearl.callbacks import iteration_callbacks
+from sb3_pearl.encoder import kl_to_standard_normal, product_of_gaussians
+from sb3_pearl.pearl.policies import ContextPolicy, RBFContextPolicy
+from sb3_pearl.tasks import check_task_protocol, sample_task_sets
+
+SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
+POSTERIOR_ESTIMATES = ("mean", "product")
+
+
+class PEARL(OffPolicyAlgorithm):
+    """Probabilistic Embeddings for Actor-critic RL, with optional RBF lifting of the task variable.
+
+    Meta-training: every training task first collects ``n_initial_steps`` with z drawn from the prior;
+    then each iteration draws ``n_tasks_per_iteration`` tasks, each of which collects ``n_prior_steps``
+    with z from the prior and ``n_posterior_steps`` with z from the posterior (both also fill the task's
+    encoder buffer, which keeps only this round) and ``n_extra_posterior_steps`` with z from the posterior
+    (RL buffer only); then ``gradient_steps`` updates on meta-batches of tasks follow. Each update infers
+    q(z | c) from ``context_batch_size`` recent transitions per task, samples z with the
+    reparameterisation trick and trains a task-conditioned SAC: the critic loss and ``kl_lambda`` times
+    the KL to N(0, I) train the encoder, the actor sees a detached z. Defaults follow the original PEARL
+    code. z is resampled at the start of every collected episode.
+
+    :param policy: ``"ContextPolicy"`` (identity transform: vanilla PEARL; ``policy_kwargs`` selects
+        ``latent_transform="mlp"`` for the parameter-matched PEARL) or ``"RBFContextPolicy"`` (RBF-PEARL;
+        ``rbf_trainable=False`` gives RBF-PEARL-fp), or a :class:`ContextPolicy` subclass.
+    :param env: an env (or env id) whose unwrapped env has the task protocol; one env only.
+    :param latent_dim: size of the task variable z.
+    :param meta_batch_size: tasks per gradient step, drawn without replacement from the training tasks.
+    :param batch_size: RL transitions per task and gradient step.
+    :param context_batch_size: context transitions per task and gradient step.
+    :param kl_lambda: weight of the KL term, summed over the meta-batch's tasks and latent dimensions
+        (as in the original code).
+    :param learning_rate: learning rate of actor, critics, encoder and entropy coefficient (or schedule).
+    :param buffer_size: replay capacity per task, in slots (one per transition plus one per episode end).
+    :param tau: soft target update coefficient.
+    :param gamma: discount factor.
+    :param n_train_tasks: number of meta-training tasks.
+    :param n_test_tasks: number of held-out meta-test tasks.
+    :param task_seed: seed from which the training and the test task sets are derived (different seeds).
+    :param n_initial_steps: steps per training task collected before training, z from the prior.
+    :param n_tasks_per_iteration: tasks that collect data in each iteration (drawn with replacement).
+    :param n_prior_steps: steps per drawn task and iteration with z from the prior (RL and encoder data).
+    :param n_posterior_steps: steps with z from the posterior (RL and encoder data).
+    :param n_extra_posterior_steps: steps with z from the posterior (RL data only).
+    :param gradient_steps: gradient steps per iteration.
+    :param ent_coef: entropy coefficient, ``"auto"`` (learned, initial 1) or ``"auto_<init>"`` or a float.
+    :param target_update_interval: gradient steps between target network updates.
+    :param target_entropy: target entropy of the learned coefficient (``"auto"``: -dim(A)).
+    :param reward_scale: factor on rewards in the critic targets (the context sees raw rewards).
+    :param use_next_obs_in_context: include s' in context transitions.
+    :param policy_kwargs: policy arguments: ``latent_transform``, ``n_rbf``, ``rbf_trainable``,
+        ``rbf_range``, ``net_arch``, ``encoder_net_arch``, ``activation_fn``, ``n_critics``, ...
+    :param stats_window_size: episodes averaged in the rollout logs.
+    :param tensorboard_log: TensorBoard log folder (None: no TensorBoard).
+    :param verbose: 0 silent, 1 info, 2 debug.
+    :param seed: seed of the random generators.
+    :param device: ``"cpu"``, ``"cuda"`` or ``"auto"``.
+    :param _init_setup_model: build the networks at construction.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "ContextPolicy": ContextPolicy,
+        "RBFContextPolicy": RBFContextPolicy,
+    }
+    policy: ContextPolicy
+    replay_buffer: MultiTaskReplayBuffer  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        policy: str | type[ContextPolicy],
+        env: GymEnv | str | None,
+        latent_dim: int = 5,
+        meta_batch_size: int = 16,
+        batch_size: int = 256,
+        context_batch_size: int = 100,
+        kl_lambda: float = 0.1,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 100_000,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        n_train_tasks: int = 100,
+        n_test_tasks: int = 20,
+        task_seed: int = 0,
+        n_initial_steps: int = 2000,
+        n_tasks_per_iteration: int = 5,
+        n_prior_steps: int = 400,
+        n_posterior_steps: int = 0,
+        n_extra_posterior_steps: int = 600,
+        gradient_steps: int = 2000,
+        ent_coef: str | float = "auto",
+        target_update_interval: int = 1,
+        target_entropy: str | float = "auto",
+        reward_scale: float = 1.0,
+        use_next_obs_in_context: bool = False,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        self._check_policy_name(policy)
+        for name, value in (
+            ("latent_dim", latent_dim),
+            ("meta_batch_size", meta_batch_size),
+            ("batch_size", batch_size),
+            ("context_batch_size", context_batch_size),
+            ("n_train_tasks", n_train_tasks),
+            ("target_update_interval", target_update_interval),
+        ):
+            if int(value) != value or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
+        for name, value in (
+            ("n_test_tasks", n_test_tasks),
+            ("n_initial_steps", n_initial_steps),
+            ("n_tasks_per_iteration", n_tasks_per_iteration),
+            ("n_prior_steps", n_prior_steps),
+            ("n_posterior_steps", n_posterior_steps),
+            ("n_extra_posterior_steps", n_extra_posterior_steps),
+            ("gradient_steps", gradient_steps),
+        ):
+            if int(value) != value or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}.")
+        if meta_batch_size > n_train_tasks:
+            raise ValueError(
+                f"meta_batch_size ({meta_batch_size}) exceeds n_train_tasks ({n_train_tasks}): the meta-batch's "
+                "tasks are drawn without replacement, so use meta_batch_size <= n_train_tasks."
+            )
+        if n_initial_steps == 0:
+            raise ValueError("n_initial_steps must be >= 1: every training task needs data before the first update.")
+        if n_tasks_per_iteration * (n_prior_steps + n_posterior_steps + n_extra_posterior_steps) == 0:
+            raise ValueError(
+                "An iteration would collect no environment steps (n_tasks_per_iteration times the sum of "
+                "n_prior_steps, n_posterior_steps and n_extra_posterior_steps is 0), so learn() could never end."
+            )
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=0,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=1,
+            gradient_steps=gradient_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=False,
+            seed=seed,
+            sde_support=False,
+        )
+        if self.env is not None:
+            self._check_env_spaces(self.observation_space, self.action_space)
+            check_task_protocol(self.env)
+        self.latent_dim = latent_dim
+        self.meta_batch_size = meta_batch_size
+        self.context_batch_size = context_batch_size
+        self.kl_lambda = kl_lambda
+        self.n_train_tasks = n_train_tasks
+        self.n_test_tasks = n_test_tasks
+        self.task_seed = task_seed
+        self.n_initial_steps = n_initial_steps
+        self.n_tasks_per_iteration = n_tasks_per_iteration
+        self.n_prior_steps = n_prior_steps
+        self.n_posterior_steps = n_posterior_steps
+        self.n_extra_posterior_steps = n_extra_posterior_steps
+        self.ent_coef = ent_coef
+        self.target_update_interval = target_update_interval
+        self.target_entropy = target_entropy
+        self.reward_scale = reward_scale
+        self.use_next_obs_in_context = use_next_obs_in_context
+        self.ent_coef_optimizer: th.optim.Optimizer | None = None
+        self.n_iterations = 0
+        self.train_tasks: list = []
+        self.test_tasks: list = []
+        if _init_setup_model:
+            assert self.env is not None, "PEARL needs an environment to draw its tasks from."
+            self.train_tasks, self.test_tasks = sample_task_sets(self.env, n_train_tasks, n_test_tasks, task_seed)
+            self._setup_model()
+
+    # -- construction -----------------------------------------------------------------------------------
+    def _check_policy_name(self, policy: str | type[BasePolicy]) -> None:
+        if isinstance(policy, str):
+            if policy not in self.policy_aliases:
+                raise ValueError(f"Unknown policy {policy!r}; allowed: {', '.join(self.policy_aliases)}.")
+        elif not (isinstance(policy, type) and issubclass(policy, ContextPolicy)):
+            raise TypeError(
+                f"policy must be a name in {list(self.policy_aliases)} or a ContextPolicy subclass, got {policy!r}."
+            )
+
+    @staticmethod
+    def _check_env_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
+        if not isinstance(action_space, spaces.Box):
+            raise TypeError(f"PEARL needs a continuous Box action space, got {action_space}.")
+        if not isinstance(observation_space, spaces.Box):
+            raise TypeError(f"PEARL needs a Box observation space, got {observation_space}.")
+
+    @property
+    def context_dim(self) -> int:
+        """Features of one context transition (s, a, r[, s'])."""
+        obs_dim = int(np.prod(self.observation_space.shape))
+        action_dim = int(np.prod(self.action_space.shape))
+        return obs_dim * (2 if self.use_next_obs_in_context else 1) + action_dim + 1
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        for reserved in ("latent_dim", "context_dim"):
+            if reserved in self.policy_kwargs:
+                raise ValueError(f"Pass {reserved} to PEARL itself, not in policy_kwargs.")
+        if self.replay_buffer is None:
+            self.replay_buffer = MultiTaskReplayBuffer(
+                self.buffer_size,
+                self.observation_space,  # type: ignore[arg-type]
+                self.action_space,  # type: ignore[arg-type]
+                n_tasks=self.n_train_tasks,
+                encoder_capacity=max(self.n_initial_steps, self.n_prior_steps + self.n_posterior_steps),
+                use_next_obs_in_context=self.use_next_obs_in_context,
+                device=self.device,
+            )
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space,
+            self.action_space,
+            self.lr_schedule,
+            latent_dim=self.latent_dim,
+            context_dim=self.context_dim,
+            **self.policy_kwargs,
+        )
+        self.policy = self.policy.to(self.device)
+        self._create_aliases()
+        self._convert_train_freq()
+        if self.target_entropy == "auto":
+            self.target_entropy = -float(np.prod(self.action_space.shape))
+        else:
+            self.target_entropy = float(self.target_entropy)
+        if isinstance(self.ent_coef, str):
+            if not self.ent_coef.startswith("auto"):
+                raise ValueError(f"ent_coef must be a float, 'auto' or 'auto_<initial value>', got {self.ent_coef!r}.")
+            initial = float(self.ent_coef.split("_")[1]) if "_" in self.ent_coef else 1.0
+            if initial <= 0:
+                raise ValueError(f"The initial entropy coefficient must be > 0, got {initial}.")
+            self.log_ent_coef = th.log(th.full((1,), initial, device=self.device)).requires_grad_(True)
+            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1))
+        else:
+            self.ent_coef_tensor = th.tensor(float(self.ent_coef), device=self.device)
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
+        self.encoder = self.policy.encoder
+
+    # -- data collection --------------------------------------------------------------------------------
+    def _posterior_sample(self, task_index: int) -> th.Tensor:
+        """z ~ q(z | c) with c drawn from the task's encoder buffer (the prior if that is empty)."""
+        if self.replay_buffer.encoder_count[task_index] == 0:
+            return th.randn(self.latent_dim, device=self.device)
+        context = self.replay_buffer.sample_context(np.array([task_index]), self.context_batch_size)
+        mean, variance = self.encoder.posterior(context)
+        return (mean + variance.sqrt() * th.randn_like(mean))[0]
+
+    def _collect(
+        self, callback: BaseCallback, task_index: int, n_steps: int, use_posterior: bool, to_encoder: bool
+    ) -> bool:
+        """Run ``n_steps`` on a training task; returns False if a callback asked to stop."""
+        assert self.env is not None
+        self.env.env_method("set_task", self.train_tasks[task_index])
+        obs = self.env.reset()
+        self.policy.set_training_mode(False)
+        with th.no_grad():
+            self.policy.set_z(self._posterior_sample(task_index) if use_posterior else th.randn(self.latent_dim))
+        for step in range(n_steps):
+            with th.no_grad():
+                obs_tensor = th.as_tensor(obs, device=self.device)
+                scaled_action = self.actor(self.policy.flatten_obs(obs_tensor), self.policy.z).cpu().numpy()
+            new_obs, rewards, dones, infos = self.env.step(self.policy.unscale_action(scaled_action))
+            self.num_timesteps += 1
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            done = bool(dones[0])
+            next_obs = infos[0]["terminal_observation"] if done else new_obs[0]
+            terminated = done and not infos[0].get("TimeLimit.truncated", False)
+            self.replay_buffer.add(
+                task_index,
+                obs[0],
+                next_obs,
+                scaled_action[0],
+                float(rewards[0]),
+                terminated=terminated,
+                episode_end=done or step == n_steps - 1,
+                to_encoder=to_encoder,
+            )
+            obs = new_obs
+            if done:
+                self._episode_num += 1
+                with th.no_grad():
+                    z = self._posterior_sample(task_index) if use_posterior else th.randn(self.latent_dim)
+                    self.policy.set_z(z)
+        self._last_obs = obs
+        return True
+
+    def _collect_round(self, callback: BaseCallback, task_index: int) -> bool:
+        """One iteration's collection on a task: prior and posterior steps, then RL-only posterior steps."""
+        self.replay_buffer.start_encoder_round(task_index)
+        for n_steps, use_posterior, to_encoder in (
+            (self.n_prior_steps, False, True),
+            (self.n_posterior_steps, True, True),
+            (self.n_extra_posterior_steps, True, False),
+        ):
+            if n_steps > 0 and not self._collect(callback, task_index, n_steps, use_posterior, to_encoder):
+                return False
+        return True
+
+    # -- meta-training ----------------------------------------------------------------------------------
+    def learn(
+        self: SelfPEARL,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "PEARL",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfPEARL:
+        """Meta-train until ``total_timesteps`` environment steps have been collected.
+
+        Training tasks without data (all of them at first, or after loading a model without its replay
+        buffer) first collect ``n_initial_steps`` each; then iterations run until the step budget is
+        reached, each one finished whole. ``log_interval`` counts iterations.
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None, "Set an environment (model.set_env) before calling learn()."
+        empty_tasks = np.flatnonzero(self.replay_buffer.sizes() == 0)
+        initial_steps = len(empty_tasks) * self.n_initial_steps
+        if self.num_timesteps + initial_steps >= total_timesteps:
+            warnings.warn(
+                f"total_timesteps={total_timesteps} is used up by the initial collection ({initial_steps} steps: "
+                f"n_initial_steps={self.n_initial_steps} on {len(empty_tasks)} tasks), so no gradient step will run.",
+                stacklevel=2,
+            )
+        keep_going = True
+        for task_index in empty_tasks:
+            self.replay_buffer.start_encoder_round(int(task_index))
+            keep_going = self._collect(callback, int(task_index), self.n_initial_steps, False, True)
+            if not keep_going:
+                break
+        while keep_going and self.num_timesteps < total_timesteps:
+            for task_index in np.random.randint(0, self.n_train_tasks, size=self.n_tasks_per_iteration):
+                keep_going = self._collect_round(callback, int(task_index))
+                if not keep_going:
+                    break
+            if not keep_going:
+                break
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+            self.train(self.gradient_steps, self.batch_size)
+            self.n_iterations += 1
+            for iteration_callback in iteration_callbacks(callback):
+                keep_going = iteration_callback.on_iteration_end() and keep_going
+            self.logger.record("time/iterations", self.n_iterations, exclude="tensorboard")
+            if log_interval > 0 and self.n_iterations % log_interval == 0:
+                self.dump_logs()
+        callback.on_training_end()
+        return self
+
+    def _entropy_coefficient(self, log_prob: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
+        """The current coefficient (detached) and, when it is learned, its loss on this batch."""
+        if self.ent_coef_optimizer is None:
+            return self.ent_coef_tensor, None
+        ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+        return self.log_ent_coef.detach().exp(), ent_coef_loss
+
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        """``gradient_steps`` updates of encoder, critics, actor and entropy coefficient on meta-batches."""
+        if gradient_steps == 0:
+            return
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer, self.encoder.optimizer]
+        if self.ent_coef_optimizer is not None:
+            optimizers.append(self.ent_coef_optimizer)
+        self._update_learning_rate(optimizers)
+        # Statistics stay on the device and are read once at the end (no synchronisation per step).
+        totals = {name: th.zeros((), device=self.device) for name in ("critic", "actor", "ent_coef", "ent_coef_loss")}
+        kl_per_dim = th.zeros(self.latent_dim, device=self.device)
+        variance_per_dim = th.zeros(self.latent_dim, device=self.device)
+        critic_parameters = list(self.critic.parameters())
+
+        for _ in range(gradient_steps):
+            tasks = np.random.choice(self.n_train_tasks, self.meta_batch_size, replace=False)
+            context = self.replay_buffer.sample_context(tasks, self.context_batch_size)
+            batch = self.replay_buffer.sample(tasks, batch_size)
+            obs = self.policy.flatten_obs(batch.observations)
+            next_obs = self.policy.flatten_obs(batch.next_observations)
+
+            # q(z | c) per task, reparameterised sample; z is [tasks, 1, latent] and broadcasts over samples.
+            mean, variance = self.encoder.posterior(context)
+            z = (mean + variance.sqrt() * th.randn_like(mean)).unsqueeze(1)
+            z_detached = z.detach()
+            kl = kl_to_standard_normal(mean, variance)
+
+            actions_pi, log_prob = self.actor.action_log_prob(obs, z_detached)
+            ent_coef, ent_coef_loss = self._entropy_coefficient(log_prob)
+            if ent_coef_loss is not None:
+                assert self.ent_coef_optimizer is not None
+                self.ent_coef_optimizer.zero_grad()
+                ent_coef_loss.backward()
+                self.ent_coef_optimizer.step()
+                totals["ent_coef_loss"] += ent_coef_loss.detach()
+
+            with th.no_grad():
+                next_actions, next_log_prob = self.actor.action_log_prob(next_obs, z_detached)
+                next_q = th.cat(self.critic_target(next_obs, next_actions, z_detached), dim=-1).min(
+                    dim=-1, keepdim=True
+                )[0]
+                next_q = next_q - ent_coef * next_log_prob.unsqueeze(-1)
+                target_q = self.reward_scale * batch.rewards + (1 - batch.dones) * self.gamma * next_q
+
+            # The critic loss (sum of the Q networks' MSEs, as in the original code) trains the encoder
+            # through z, together with the KL term summed over tasks and latent dimensions.
+            current_q = self.critic(obs, batch.actions, z)
+            critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
+            encoder_critic_loss = critic_loss + self.kl_lambda * kl.sum()
+            self.critic.optimizer.zero_grad()
+            self.encoder.optimizer.zero_grad()
+            encoder_critic_loss.backward()
+            self.critic.optimizer.step()
+            self.encoder.optimizer.step()
+
+            # Critic weights are frozen for the actor loss: their gradients would be discarded anyway.
+            for parameter in critic_parameters:
+                parameter.requires_grad_(False)
+            q_pi = th.cat(self.critic(obs, actions_pi, z_detached), dim=-1).min(dim=-1)[0]
+            actor_loss = (ent_coef * log_prob - q_pi).mean()
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+            for parameter in critic_parameters:
+                parameter.requires_grad_(True)
+
+            self._n_updates += 1
+            if self._n_updates % self.target_update_interval == 0:
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+
+            totals["critic"] += critic_loss.detach()
+            totals["actor"] += actor_loss.detach()
+            totals["ent_coef"] += ent_coef.detach().squeeze()
+            kl_per_dim += kl.detach().mean(dim=0)
+            variance_per_dim += variance.detach().mean(dim=0)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", (totals["critic"] / gradient_steps).item())
+        self.logger.record("train/actor_loss", (totals["actor"] / gradient_steps).item())
+        self.logger.record("train/ent_coef", (totals["ent_coef"] / gradient_steps).item())
+        if self.ent_coef_optimizer is not None:
+            self.logger.record("train/ent_coef_loss", (totals["ent_coef_loss"] / gradient_steps).item())
+        kl_per_dim = (kl_per_dim / gradient_steps).tolist()
+        self.logger.record("train/kl", float(np.sum(kl_per_dim)))
+        for dim, (kl_value, variance_value) in enumerate(zip(kl_per_dim, (variance_per_dim / gradient_steps).tolist())):
+            self.logger.record(f"train/kl_dim_{dim}", kl_value)
+            self.logger.record(f"train/posterior_var_dim_{dim}", variance_value)
+
+    # -- meta-test --------------------------------------------------------------------------------------
+    def adapt(
+        self,
+        env: gym.Env | VecEnv,
+        n_steps: int = 200,
+        posterior: str = "mean",
+        seed: int | None = None,
+    ) -> np.ndarray:
+        """Adapt to the env's current task: explore with z from the prior, then fix z to the posterior.
+
+        The policy explores for ``n_steps`` steps (z redrawn from N(0, I) at every episode start), the
+        encoder maps those transitions to per-transition Gaussian factors, and z is set to their mean
+        (``posterior="mean"``, the paper's protocol) or to the product-of-Gaussians posterior mean
+        (``"product"``, PEARL's). Afterwards :meth:`predict` acts with that z.
+
+        :param env: the env whose current task (``set_task``) is explored; it is reset first.
+        :param n_steps: exploration steps.
+        :param posterior: ``"mean"`` or ``"product"``.
+        :param seed: if given, seeds the env reset and the exploration noise (without changing the global
+            random state), so that adaptation is reproducible.
+        :return: the adapted z, shape ``(latent_dim,)``.
+        """
+        if posterior not in POSTERIOR_ESTIMATES:
+            raise ValueError(f"Unknown posterior {posterior!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+        if n_steps < 1:
+            raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
+        vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
+        if vec_env.num_envs != 1:
+            raise ValueError(f"adapt() explores one env, got a VecEnv of {vec_env.num_envs}.")
+        self._check_same_spaces(vec_env)
+        self.policy.set_training_mode(False)
+        devices = [self.device] if self.device.type == "cuda" else []
+        with th.random.fork_rng(devices=devices, enabled=seed is not None), th.no_grad():
+            if seed is not None:
+                th.manual_seed(seed)
+                vec_env.seed(seed)
+            obs = vec_env.reset()
+            self.policy.set_z(th.randn(self.latent_dim))
+            context = th.empty((n_steps, self.context_dim), device=self.device)
+            for step in range(n_steps):
+                obs_tensor = self.policy.flatten_obs(th.as_tensor(obs, device=self.device))
+                scaled_action = self.actor(obs_tensor, self.policy.z)
+                new_obs, rewards, dones, infos = vec_env.step(self.policy.unscale_action(scaled_action.cpu().numpy()))
+                parts = [obs_tensor[0], scaled_action[0], th.tensor([float(rewards[0])], device=self.device)]
+                if self.use_next_obs_in_context:
+                    next_obs = infos[0]["terminal_observation"] if dones[0] else new_obs[0]
+                    parts.append(self.policy.flatten_obs(th.as_tensor(next_obs, device=self.device)))
+                context[step] = th.cat(parts)
+                obs = new_obs
+                if dones[0]:
+                    self.policy.set_z(th.randn(self.latent_dim))
+            means, variances = self.encoder.factors(context)
+            z = means.mean(dim=0) if posterior == "mean" else product_of_gaussians(means, variances, dim=0)[0]
+        self.policy.set_z(z)
+        return z.cpu().numpy()
+
+    def _check_same_spaces(self, env: VecEnv) -> None:
+        if env.observation_space != self.observation_space or env.action_space != self.action_space:
+            raise ValueError(
+                f"The env's spaces ({env.observation_space}, {env.action_space}) differ from the model's "
+                f"({self.observation_space}, {self.action_space})."
+            )
+
+    # -- saving -----------------------------------------------------------------------------------------
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "encoder"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "actor.optimizer", "critic.optimizer", "encoder.optimizer"]
+        if self.ent_coef_optimizer is not None:
+            return [*state_dicts, "ent_coef_optimizer"], ["log_ent_coef"]
+        return state_dicts, ["ent_coef_tensor"]
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """Load a :class:`MultiTaskReplayBuffer` saved with :meth:`save_replay_buffer`."""
+        buffer = load_from_pkl(path, self.verbose)
+        if not isinstance(buffer, MultiTaskReplayBuffer):
+            raise TypeError(f"Expected a MultiTaskReplayBuffer, the file holds a {type(buffer).__name__}.")
+        expected = (
+            self.n_train_tasks,
+            int(np.prod(self.observation_space.shape)),
+            int(np.prod(self.action_space.shape)),
+        )
+        found = (buffer.n_tasks, buffer.obs_dim, buffer.action_dim)
+        if found != expected:
+            raise ValueError(
+                f"The replay buffer holds (tasks, obs dim, action dim) = {found}, the model expects {expected}."
+            )
+        buffer.device = self.device
+        self.replay_buffer = buffer
+
+    @classmethod
+    def load(cls, path, env: GymEnv | None = None, **kwargs) -> PEARL:  # type: ignore[override]
+        """Load a saved model; with ``env``, its spaces must match the model's and it needs the task protocol."""
+        model = super().load(path, env=env, **kwargs)
+        assert isinstance(model, PEARL)
+        if model.env is not None:
+            check_task_protocol(model.env)
+        return model

@@ -1,0 +1,251 @@
+"""Task-conditioned SAC networks for PEARL: context encoder, latent transforms, actor and twin critics.
+
+All networks take a task variable z whose leading dimensions broadcast against the observations', so a
+meta-batch is processed as ``obs [tasks, batch, obs_dim]`` with ``z [tasks, 1, latent_dim]``: the latent
+transform runs once per task and its output is broadcast over the task's samples.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder
+from sb3_pearl.latent_transforms import DEFAULT_N_RBF, DEFAULT_RBF_RANGE, make_latent_transform
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+DEFAULT_NET_ARCH = (300, 300, 300)
+
+
+def mlp(in_features: int, net_arch: list[int], out_features: int, activation_fn: type[nn.Module]) -> nn.Sequential:
+    """A plain MLP: hidden layers with ``activation_fn``, linear output."""
+    layers: list[nn.Module] = []
+    for width in net_arch:
+        layers += [nn.Linear(in_features, width), activation_fn()]
+        in_features = width
+    layers.append(nn.Linear(in_features, out_features))
+    return nn.Sequential(*layers)
+
+
+def with_task(inputs: th.Tensor, z_tilde: th.Tensor) -> th.Tensor:
+    """Concatenate per-sample ``inputs [..., n]`` with the (broadcast) transformed task ``z_tilde``."""
+    return th.cat([inputs, z_tilde.expand(*inputs.shape[:-1], z_tilde.shape[-1])], dim=-1)
+
+
+def squashed_gaussian(mean: th.Tensor, log_std: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
+    """Sample tanh(u), u ~ N(mean, std), and its log-density summed over the last (action) axis.
+
+    The tanh correction uses ``log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2 u))``, which is exact and
+    stable for large |u| (no epsilon needed).
+    """
+    noise = th.zeros_like(mean) if deterministic else th.randn_like(mean)
+    pre_tanh = mean + log_std.exp() * noise
+    gaussian_log_prob = -0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+    correction = 2.0 * (math.log(2.0) - pre_tanh - F.softplus(-2.0 * pre_tanh))
+    return th.tanh(pre_tanh), (gaussian_log_prob - correction).sum(dim=-1)
+
+
+class ContextActor(nn.Module):
+    """pi(a | s, z~): a squashed diagonal Gaussian policy conditioned on the transformed task."""
+
+    def __init__(
+        self, obs_dim: int, action_dim: int, transform: nn.Module, net_arch: list[int], activation_fn: type[nn.Module]
+    ):
+        super().__init__()
+        self.transform = transform
+        self.trunk = mlp(obs_dim + transform.out_dim, net_arch[:-1], net_arch[-1], activation_fn)
+        self.trunk.append(activation_fn())
+        self.mu = nn.Linear(net_arch[-1], action_dim)
+        self.log_std = nn.Linear(net_arch[-1], action_dim)
+        self.optimizer: th.optim.Optimizer
+
+    def distribution_params(self, obs: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Mean and clamped log-std of the pre-tanh Gaussian."""
+        features = self.trunk(with_task(obs, self.transform(z)))
+        return self.mu(features), self.log_std(features).clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def action_log_prob(self, obs: th.Tensor, z: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor]:
+        """Actions in [-1, 1] and their log-probabilities (shape without the action axis)."""
+        return squashed_gaussian(*self.distribution_params(obs, z), deterministic=deterministic)
+
+    def forward(self, obs: th.Tensor, z: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return self.action_log_prob(obs, z, deterministic)[0]
+
+
+class ContextCritic(nn.Module):
+    """n_critics Q(s, a, z~) networks, each with its own latent transform."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        transform: nn.Module,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        n_critics: int = 2,
+    ):
+        super().__init__()
+        self.transforms = nn.ModuleList(copy.deepcopy(transform) for _ in range(n_critics))
+        self.q_networks = nn.ModuleList(
+            mlp(obs_dim + action_dim + transform.out_dim, net_arch, 1, activation_fn) for _ in range(n_critics)
+        )
+        self.optimizer: th.optim.Optimizer
+
+    def forward(self, obs: th.Tensor, actions: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, ...]:
+        obs_actions = th.cat([obs, actions], dim=-1)
+        return tuple(
+            q_network(with_task(obs_actions, transform(z)))
+            for transform, q_network in zip(self.transforms, self.q_networks, strict=True)
+        )
+
+
+class ContextPolicy(BasePolicy):
+    """PEARL's policy: context encoder, task-conditioned actor, twin critics and their targets.
+
+    The task variable used by :meth:`predict` is the registered buffer ``z``; PEARL sets it during
+    collection and :meth:`sb3_pearl.PEARL.adapt` fixes it to the posterior of a new task, so ``predict``
+    acts for that task afterwards (and ``z`` is saved with the model).
+
+    :param observation_space: a ``Box`` observation space.
+    :param action_space: a ``Box`` action space.
+    :param lr_schedule: learning rate schedule of the actor, critic and encoder optimizers.
+    :param latent_dim: size of z (set by the algorithm).
+    :param context_dim: features of one context transition (set by the algorithm).
+    :param net_arch: hidden layers of the actor and of each critic (default [300, 300, 300]).
+    :param encoder_net_arch: hidden layers of the context encoder (default [200, 200, 200]).
+    :param activation_fn: hidden activation of all networks.
+    :param latent_transform: ``"identity"`` (vanilla PEARL), ``"mlp"`` (parameter-matched PEARL) or
+        ``"rbf"`` (RBF-PEARL).
+    :param n_rbf: units k per latent dimension of the ``rbf`` and ``mlp`` transforms (default 9).
+    :param rbf_trainable: train the RBF centres and scales (False: RBF-PEARL-fp).
+    :param rbf_range: interval of the initial RBF centres.
+    :param n_critics: number of Q networks (clipped double Q with 2).
+    :param optimizer_class: optimizer of all networks.
+    :param optimizer_kwargs: its extra keyword arguments.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        latent_dim: int,
+        context_dim: int,
+        net_arch: list[int] | None = None,
+        encoder_net_arch: list[int] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        latent_transform: str = "identity",
+        n_rbf: int = DEFAULT_N_RBF,
+        rbf_trainable: bool = True,
+        rbf_range: tuple[float, float] = DEFAULT_RBF_RANGE,
+        n_critics: int = 2,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ):
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=True,
+        )
+        if latent_dim < 1:
+            raise ValueError(f"latent_dim must be >= 1, got {latent_dim}.")
+        if n_critics < 1:
+            raise ValueError(f"n_critics must be >= 1, got {n_critics}.")
+        self.latent_dim = latent_dim
+        self.context_dim = context_dim
+        self.net_arch = list(DEFAULT_NET_ARCH if net_arch is None else net_arch)
+        if not self.net_arch:
+            raise ValueError("net_arch must list at least one hidden layer, e.g. [300, 300, 300].")
+        self.encoder_net_arch = list(DEFAULT_ENCODER_NET_ARCH if encoder_net_arch is None else encoder_net_arch)
+        self.activation_fn = activation_fn
+        self.latent_transform = latent_transform
+        self.n_rbf = n_rbf
+        self.rbf_trainable = rbf_trainable
+        self.rbf_range = tuple(rbf_range)
+        self.n_critics = n_critics
+        self.obs_dim = int(np.prod(observation_space.shape))
+        self.action_dim = int(np.prod(action_space.shape))
+        self.register_buffer("z", th.zeros(latent_dim))
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        # One prototype, copied into every network, so that all transforms start identical.
+        prototype = make_latent_transform(
+            self.latent_transform, self.latent_dim, self.n_rbf, self.rbf_range, self.rbf_trainable
+        )
+        self.encoder = ContextEncoder(self.context_dim, self.latent_dim, self.encoder_net_arch, self.activation_fn)
+        self.actor = ContextActor(
+            self.obs_dim, self.action_dim, copy.deepcopy(prototype), self.net_arch, self.activation_fn
+        )
+        self.critic = ContextCritic(
+            self.obs_dim, self.action_dim, prototype, self.net_arch, self.activation_fn, self.n_critics
+        )
+        self.critic_target = copy.deepcopy(self.critic)
+        self.critic_target.requires_grad_(False)
+        self.critic_target.train(False)
+        learning_rate = lr_schedule(1)
+        for network in (self.encoder, self.actor, self.critic):
+            trainable = [p for p in network.parameters() if p.requires_grad]
+            network.optimizer = self.optimizer_class(trainable, lr=learning_rate, **self.optimizer_kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            latent_dim=self.latent_dim,
+            context_dim=self.context_dim,
+            net_arch=self.net_arch,
+            encoder_net_arch=self.encoder_net_arch,
+            activation_fn=self.activation_fn,
+            latent_transform=self.latent_transform,
+            n_rbf=self.n_rbf,
+            rbf_trainable=self.rbf_trainable,
+            rbf_range=self.rbf_range,
+            n_critics=self.n_critics,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+            lr_schedule=self._dummy_schedule,
+        )
+        return data
+
+    def set_z(self, z: th.Tensor | np.ndarray) -> None:
+        """Fix the task variable used by :meth:`predict`."""
+        z = th.as_tensor(z, dtype=th.float32, device=self.z.device).reshape(-1)
+        if z.shape[0] != self.latent_dim:
+            raise ValueError(f"z must have {self.latent_dim} entries (latent_dim), got {z.shape[0]}.")
+        self.z.copy_(z)
+
+    def flatten_obs(self, obs: th.Tensor) -> th.Tensor:
+        """Observations as float ``[..., obs_dim]`` tensors."""
+        n_obs_axes = len(self.observation_space.shape)
+        return obs.float().flatten(start_dim=obs.dim() - n_obs_axes) if n_obs_axes != 1 else obs.float()
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        assert isinstance(observation, th.Tensor)
+        return self.actor(self.flatten_obs(observation), self.z, deterministic)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.encoder.train(mode)
+        self.actor.train(mode)
+        self.critic.train(mode)
+        self.training = mode
+
+
+class RBFContextPolicy(ContextPolicy):
+    """:class:`ContextPolicy` with the paper's RBF layer as latent transform (RBF-PEARL) by default."""
+
+    def __init__(self, *args, latent_transform: str = "rbf", **kwargs):
+        super().__init__(*args, latent_transform=latent_transform, **kwargs)
