@@ -48,7 +48,9 @@ class PointRobotEnv(gym.Env):
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value}.")
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}.")
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
+            )
         self.max_step = float(max_step)
         self.start_range = float(start_range)
         self.goal_range = float(goal_range)

@@ -115,7 +115,8 @@ class MetaEvalCallback(IterationCallback):
         self.logger.record("eval/std_meta_return", std_return)
         if self.verbose >= 1:
             print(
-                f"Meta-test at {self.num_timesteps} steps: return {mean_return:.2f} +/- {std_return:.2f} over {len(tasks)} tasks"
+                f"Meta-test at {self.num_timesteps} steps: return {mean_return:.2f} +/- {std_return:.2f} "
+                f"over {len(tasks)} tasks"
             )
         if self.log_path is not None:
             self.save()

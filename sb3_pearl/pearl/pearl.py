@@ -484,9 +484,10 @@ class PEARL(OffPolicyAlgorithm):
         self.logger.record("train/ent_coef", (totals["ent_coef"] / gradient_steps).item())
         if self.ent_coef_optimizer is not None:
             self.logger.record("train/ent_coef_loss", (totals["ent_coef_loss"] / gradient_steps).item())
-        kl_per_dim = (kl_per_dim / gradient_steps).tolist()
-        self.logger.record("train/kl", float(np.sum(kl_per_dim)))
-        for dim, (kl_value, variance_value) in enumerate(zip(kl_per_dim, (variance_per_dim / gradient_steps).tolist())):
+        mean_kl = (kl_per_dim / gradient_steps).tolist()
+        mean_variance = (variance_per_dim / gradient_steps).tolist()
+        self.logger.record("train/kl", float(np.sum(mean_kl)))
+        for dim, (kl_value, variance_value) in enumerate(zip(mean_kl, mean_variance, strict=True)):
             self.logger.record(f"train/kl_dim_{dim}", kl_value)
             self.logger.record(f"train/posterior_var_dim_{dim}", variance_value)
 
