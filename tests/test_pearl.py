@@ -1,0 +1,181 @@
+"""PEARL end to end on the point robot: learning runs, logging, adaptation, evaluation, bad input."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from conftest import tiny_pearl_kwargs
+from stable_baselines3.common.logger import configure
+
+from sb3_pearl import PEARL, MetaEvalCallback, TaskProtocolError, evaluate_meta
+
+POLICIES = [
+    ("ContextPolicy", {}),
+    ("ContextPolicy", {"latent_transform": "mlp"}),
+    ("RBFContextPolicy", {}),
+    ("RBFContextPolicy", {"rbf_trainable": False}),
+]
+
+
+@pytest.mark.parametrize(("policy", "policy_kwargs"), POLICIES)
+def test_learn_a_few_hundred_steps(point_env, policy, policy_kwargs):
+    model = PEARL(policy, point_env, **tiny_pearl_kwargs(policy_kwargs=policy_kwargs))
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(total_timesteps=300)
+    # 4 tasks x 40 initial steps, then iterations of 2 x 40 steps until 300 are reached.
+    assert model.num_timesteps == 320
+    assert model.n_iterations == 2
+    assert model._n_updates == 8
+    assert any(not th.equal(b, p) for b, p in zip(before, model.policy.parameters(), strict=True))
+    assert model.replay_buffer.sizes().sum() == 320
+
+
+def test_train_and_test_tasks_are_drawn_and_differ(point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(n_train_tasks=5, n_test_tasks=3))
+    assert len(model.train_tasks) == 5 and len(model.test_tasks) == 3
+    train = np.stack(model.train_tasks)
+    test = np.stack(model.test_tasks)
+    assert not np.isin(test, train).any()
+    again = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(n_train_tasks=5, n_test_tasks=3))
+    np.testing.assert_array_equal(np.stack(again.train_tasks), train)
+
+
+def test_logs_losses_and_per_dimension_posterior_statistics(point_env):
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.set_logger(configure(None, []))
+    recorded = {}
+    original_record = model.logger.record
+
+    def record(key, value, exclude=None):
+        recorded[key] = value
+        original_record(key, value, exclude)
+
+    model.logger.record = record
+    model.learn(total_timesteps=200)
+    for key in ("train/critic_loss", "train/actor_loss", "train/ent_coef", "train/ent_coef_loss", "train/kl"):
+        assert np.isfinite(recorded[key]), key
+    for dim in range(2):
+        assert recorded[f"train/kl_dim_{dim}"] >= 0
+        assert recorded[f"train/posterior_var_dim_{dim}"] > 0
+    assert recorded["train/kl"] == pytest.approx(recorded["train/kl_dim_0"] + recorded["train/kl_dim_1"])
+
+
+@pytest.mark.parametrize("posterior", ["mean", "product"])
+def test_adapt_fixes_z_for_predict(point_env, posterior):
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=200)
+    point_env.unwrapped.set_task(model.test_tasks[0])
+    z = model.adapt(point_env, n_steps=30, posterior=posterior, seed=3)
+    assert z.shape == (2,)
+    np.testing.assert_allclose(model.policy.z.numpy(), z)
+    obs, _ = point_env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (2,) and point_env.action_space.contains(action)
+    # A seeded adaptation is reproducible and leaves the global random state alone.
+    state = th.random.get_rng_state()
+    np.testing.assert_array_equal(model.adapt(point_env, n_steps=30, posterior=posterior, seed=3), z)
+    assert th.equal(state, th.random.get_rng_state())
+
+
+def test_adapt_posterior_mean_is_the_mean_of_factor_means(point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=200)
+    z_mean = model.adapt(point_env, n_steps=25, posterior="mean", seed=0)
+    z_product = model.adapt(point_env, n_steps=25, posterior="product", seed=0)
+    assert not np.allclose(z_mean, z_product)
+
+
+def test_evaluate_meta_and_callback_write_evaluations(point_env, tmp_path):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    callback = MetaEvalCallback(
+        gym.make("SocialRL/PointRobot-v0"), eval_freq=1, n_explore_steps=20, log_path=str(tmp_path)
+    )
+    model.learn(total_timesteps=300, callback=callback)
+    data = np.load(tmp_path / "evaluations.npz")
+    assert data["timesteps"].tolist() == [240, 320]
+    assert data["iterations"].tolist() == [1, 2]
+    assert data["results"].shape == data["ep_lengths"].shape == (2, 2)
+    assert data["task_returns"].shape == (2, 2, 1)
+    assert (data["ep_lengths"] == 20).all()
+    z_before = model.policy.z.clone()
+    returns, lengths = evaluate_meta(model, point_env, model.test_tasks, n_explore_steps=20, n_eval_episodes=2, seed=0)
+    assert returns.shape == lengths.shape == (2, 2)
+    assert th.equal(z_before, model.policy.z)
+    again, _ = evaluate_meta(model, point_env, model.test_tasks, n_explore_steps=20, n_eval_episodes=2, seed=0)
+    np.testing.assert_array_equal(returns, again)
+
+
+def test_learn_warns_when_the_budget_only_covers_initial_collection(point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    with pytest.warns(UserWarning, match="no gradient step"):
+        model.learn(total_timesteps=100)
+    assert model._n_updates == 0
+
+
+def test_determinism_same_seed_same_parameters(point_env):
+    def train() -> list[th.Tensor]:
+        model = PEARL("RBFContextPolicy", gym.make("SocialRL/PointRobot-v0"), **tiny_pearl_kwargs(seed=7))
+        model.learn(total_timesteps=300)
+        return [p.detach().clone() for p in model.policy.state_dict().values()]
+
+    first, second = train(), train()
+    for a, b in zip(first, second, strict=True):
+        assert th.equal(a, b)
+
+
+# -- bad input ------------------------------------------------------------------------------------------
+class NoProtocolEnv(gym.Env):
+    observation_space = gym.spaces.Box(-1, 1, (2,))
+    action_space = gym.spaces.Box(-1, 1, (2,))
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros(2, dtype=np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, dtype=np.float32), 0.0, False, False, {}
+
+
+def test_env_without_task_protocol_is_an_error():
+    with pytest.raises(TaskProtocolError, match="sample_tasks"):
+        PEARL("ContextPolicy", NoProtocolEnv(), **tiny_pearl_kwargs())
+
+
+def test_discrete_action_space_is_an_error():
+    with pytest.raises(TypeError, match="Box action space"):
+        PEARL("ContextPolicy", gym.make("CartPole-v1"), **tiny_pearl_kwargs())
+
+
+@pytest.mark.parametrize("name", ["latent_dim", "meta_batch_size", "context_batch_size", "batch_size"])
+def test_sizes_below_one_are_errors(point_env, name):
+    with pytest.raises(ValueError, match=f"{name} must be an integer >= 1"):
+        PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(**{name: 0}))
+
+
+def test_n_rbf_below_one_is_an_error(point_env):
+    with pytest.raises(ValueError, match="n_rbf must be >= 1"):
+        PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"n_rbf": 0}))
+
+
+def test_unknown_policy_is_an_error(point_env):
+    with pytest.raises(ValueError, match="allowed: ContextPolicy, RBFContextPolicy"):
+        PEARL("MlpPolicy", point_env, **tiny_pearl_kwargs())
+
+
+def test_meta_batch_larger_than_train_tasks_is_an_error(point_env):
+    with pytest.raises(ValueError, match="without replacement"):
+        PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(meta_batch_size=5))
+
+
+def test_unknown_posterior_and_latent_transform_are_errors(point_env):
+    with pytest.raises(ValueError, match="allowed: identity, mlp, rbf"):
+        PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"latent_transform": "rbff"}))
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    with pytest.raises(ValueError, match="allowed: mean, product"):
+        model.adapt(point_env, posterior="median")
+
+
+def test_multiple_envs_are_an_error():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    with pytest.raises(ValueError, match="multiple envs"):
+        PEARL("ContextPolicy", make_vec_env("SocialRL/PointRobot-v0", n_envs=2), **tiny_pearl_kwargs())

@@ -1,0 +1,105 @@
+"""Save/load: identical adapted actions in a fresh process, buffers, optimizers, space mismatches."""
+
+import subprocess
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from conftest import tiny_pearl_kwargs
+
+from sb3_pearl import PEARL
+
+ADAPT_AND_ACT = textwrap.dedent(
+    """
+    import sys
+    import gymnasium as gym
+    import numpy as np
+    import envs
+    from sb3_pearl import PEARL
+
+    env = gym.make("SocialRL/PointRobot-v0")
+    model = PEARL.load(sys.argv[1], env=env, device="cpu")
+    env.unwrapped.set_task(model.test_tasks[1])
+    model.adapt(env, n_steps=30, seed=11)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
+    actions, _ = model.predict(obs, deterministic=True)
+    np.save(sys.argv[2], actions)
+    """
+)
+
+
+def adapted_actions(model: PEARL, env: gym.Env) -> np.ndarray:
+    env.unwrapped.set_task(model.test_tasks[1])
+    model.adapt(env, n_steps=30, seed=11)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
+    return model.predict(obs, deterministic=True)[0]
+
+
+@pytest.mark.parametrize("policy", ["ContextPolicy", "RBFContextPolicy"])
+def test_adapted_actions_identical_in_a_fresh_process(tmp_path, point_env, policy):
+    model = PEARL(policy, point_env, device="cpu", **tiny_pearl_kwargs())
+    model.learn(total_timesteps=300)
+    model.save(tmp_path / "model.zip")
+    expected = adapted_actions(model, point_env)
+    script = tmp_path / "adapt.py"
+    script.write_text(ADAPT_AND_ACT)
+    subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "model.zip"), str(tmp_path / "actions.npy")], check=True
+    )
+    np.testing.assert_array_equal(np.load(tmp_path / "actions.npy"), expected)
+
+
+def test_load_restores_networks_optimizers_tasks_and_z(tmp_path, point_env):
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=300)
+    model.policy.set_z(np.array([0.25, -1.5]))
+    model.save(tmp_path / "model")
+    loaded = PEARL.load(tmp_path / "model", env=point_env)
+    for key, value in model.policy.state_dict().items():
+        assert th.equal(value, loaded.policy.state_dict()[key]), key
+    th.testing.assert_close(loaded.policy.z, th.tensor([0.25, -1.5]))
+    for name in ("actor", "critic", "encoder"):
+        saved = getattr(model, name).optimizer.state_dict()["state"]
+        restored = getattr(loaded, name).optimizer.state_dict()["state"]
+        assert saved.keys() == restored.keys() and len(saved) > 0
+        for index in saved:
+            assert th.equal(saved[index]["exp_avg"], restored[index]["exp_avg"])
+    assert th.equal(model.log_ent_coef, loaded.log_ent_coef)
+    np.testing.assert_array_equal(np.stack(model.train_tasks), np.stack(loaded.train_tasks))
+    np.testing.assert_array_equal(np.stack(model.test_tasks), np.stack(loaded.test_tasks))
+    assert loaded.n_iterations == model.n_iterations
+    # Training goes on after loading: tasks without data collect their initial steps again.
+    loaded.learn(total_timesteps=200, reset_num_timesteps=False)
+    assert loaded.num_timesteps > model.num_timesteps
+
+
+def test_replay_buffer_round_trip(tmp_path, point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=300)
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    other = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    other.load_replay_buffer(tmp_path / "buffer.pkl")
+    for name in ("observations", "actions", "rewards", "dones", "is_transition", "encoder_slots", "encoder_count"):
+        np.testing.assert_array_equal(getattr(other.replay_buffer, name), getattr(model.replay_buffer, name))
+
+
+def test_replay_buffer_of_other_shape_is_an_error(tmp_path, point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=200)
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    other = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(n_train_tasks=3))
+    with pytest.raises(ValueError, match="tasks, obs dim, action dim"):
+        other.load_replay_buffer(tmp_path / "buffer.pkl")
+
+
+def test_loading_with_different_spaces_is_an_error(tmp_path, point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.save(tmp_path / "model")
+    wider = gym.make("SocialRL/PointRobot-v0")
+    wider.unwrapped.observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+    wider.observation_space = wider.unwrapped.observation_space
+    with pytest.raises(ValueError, match="Observation spaces do not match"):
+        PEARL.load(tmp_path / "model", env=wider)
