@@ -1,0 +1,542 @@
+"""Gaze control: a pan-tilt camera that should look at people, especially speakers (ENVIRONMENTS.md 3).
+
+Two task families share one scene: :class:`GazeControlEnv` (a task is a convex weighting of the three reward
+components) and :class:`GazeControlNonLinearEnv` (a task is a small random MLP of them).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.rendering import Canvas
+
+# The OpenPose/COCO body landmarks, in COCO order, and a skeleton template: offsets (x, y) from the face
+# point in scene units for a body of scale 1. The person faces the camera, so their right is the image left.
+LANDMARK_NAMES = (
+    "nose",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_eye",
+    "left_eye",
+    "right_ear",
+    "left_ear",
+)
+SKELETON_TEMPLATE = np.array(
+    [
+        (0.0, 0.0),
+        (0.0, -0.05),
+        (-0.04, -0.05),
+        (-0.06, -0.11),
+        (-0.06, -0.17),
+        (0.04, -0.05),
+        (0.06, -0.11),
+        (0.06, -0.17),
+        (-0.03, -0.18),
+        (-0.03, -0.28),
+        (-0.03, -0.38),
+        (0.03, -0.18),
+        (0.03, -0.28),
+        (0.03, -0.38),
+        (-0.01, 0.01),
+        (0.01, 0.01),
+        (-0.02, 0.0),
+        (0.02, 0.0),
+    ]
+)
+# Bones drawn by ``render`` (pairs of landmark indices).
+SKELETON_EDGES = ((0, 1), (1, 2), (2, 3), (3, 4), (1, 5), (5, 6), (6, 7), (1, 8), (8, 9), (9, 10), (1, 11))
+SKELETON_EDGES += ((11, 12), (12, 13), (0, 14), (0, 15), (14, 16), (15, 17))
+COMPONENT_NAMES = ("vis", "aud", "mov")
+MOVEMENT_PENALTIES = ("displacement", "action")
+
+
+def gaze_reward_components(
+    face_in_view: np.ndarray,
+    steps_since_seen: np.ndarray,
+    speaking: np.ndarray,
+    movement: float,
+    movement_weight: float = 16.0,
+    unseen_speaker_penalty: float = -0.5,
+    speaker_reward: float = 2.0,
+) -> dict[str, float]:
+    """The three raw gaze reward components of one frame.
+
+    :param face_in_view: bool per person, whether the face point is in the field of view.
+    :param steps_since_seen: steps since each person was last seen, before this frame (``inf`` = never).
+    :param speaking: bool per person.
+    :param movement: the displacement norm of the head (or the action norm, for the literal reading).
+    :return: ``{"vis": sum over faces in view of 2 - exp(-t), "aud": 0 if nobody speaks, -0.5 if no speaker is
+        in view, else 2 * speakers in view, "mov": -16 * movement}``.
+    """
+    vis = float(np.sum(2.0 - np.exp(-steps_since_seen[face_in_view])))
+    speakers_in_view = int(np.count_nonzero(speaking & face_in_view))
+    aud = unseen_speaker_penalty if np.any(speaking) else 0.0
+    if speakers_in_view:
+        aud = speaker_reward * speakers_in_view
+    return {"vis": vis, "aud": float(aud), "mov": -movement_weight * float(movement)}
+
+
+class _GazeControlBase(gym.Env):
+    """The gaze-control scene and dynamics; subclasses define the task family (how components combine)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        scene_size: tuple[float, float] = (2.0, 1.0),
+        fov_size: tuple[float, float] = (0.4, 0.3),
+        pan_step: float = 0.16,
+        tilt_step: float = 0.11,
+        n_people_range: tuple[int, int] = (2, 5),
+        face_x_range: tuple[float, float] = (0.1, 1.9),
+        face_y_range: tuple[float, float] = (0.55, 0.8),
+        body_scale_range: tuple[float, float] = (0.8, 1.2),
+        jitter_std: tuple[float, float] = (0.01, 0.003),
+        walk_probability: float = 0.02,
+        walk_speed: float = 0.02,
+        walk_steps_range: tuple[int, int] = (10, 50),
+        speak_start_probability: float = 0.02,
+        speak_stop_probability: float = 0.10,
+        landmark_grid: tuple[int, int] = (7, 7),
+        audio_grid: tuple[int, int] = (14, 8),
+        movement_weight: float = 16.0,
+        movement_penalty: str = "displacement",
+        start_head: tuple[float, float] | None = None,
+        render_mode: str | None = None,
+    ):
+        width, height = (float(v) for v in scene_size)
+        if not (width > 0 and height > 0):
+            raise ValueError(f"scene_size must be two positive numbers, got {scene_size}.")
+        if not (0 < fov_size[0] <= width and 0 < fov_size[1] <= height):
+            raise ValueError(f"fov_size must be positive and fit in the scene {scene_size}, got {fov_size}.")
+        for name, value in (("pan_step", pan_step), ("tilt_step", tilt_step), ("walk_speed", walk_speed)):
+            if not value >= 0:
+                raise ValueError(f"{name} must be >= 0, got {value}.")
+        low, high = n_people_range
+        if int(low) != low or int(high) != high or not 1 <= low <= high:
+            raise ValueError(
+                f"n_people_range must be integers (low, high) with 1 <= low <= high (a scene needs people), "
+                f"got {n_people_range}."
+            )
+        for name, (low_v, high_v), limit in (
+            ("face_x_range", face_x_range, width),
+            ("face_y_range", face_y_range, height),
+        ):
+            if not 0 <= low_v <= high_v <= limit:
+                raise ValueError(
+                    f"{name} must satisfy 0 <= low <= high <= {limit} (inside the scene), got {(low_v, high_v)}."
+                )
+        if not 0 < body_scale_range[0] <= body_scale_range[1]:
+            raise ValueError(f"body_scale_range must satisfy 0 < low <= high, got {body_scale_range}.")
+        if not (jitter_std[0] >= 0 and jitter_std[1] >= 0):
+            raise ValueError(f"jitter_std must be two numbers >= 0, got {jitter_std}.")
+        if int(walk_steps_range[0]) != walk_steps_range[0] or not 1 <= walk_steps_range[0] <= walk_steps_range[1]:
+            raise ValueError(
+                f"walk_steps_range must be integers (low, high) with 1 <= low <= high, got {walk_steps_range}."
+            )
+        for name, value in (
+            ("walk_probability", walk_probability),
+            ("speak_start_probability", speak_start_probability),
+            ("speak_stop_probability", speak_stop_probability),
+        ):
+            if not 0 <= value <= 1:
+                raise ValueError(f"{name} must be a probability in [0, 1], got {value}.")
+        for name, grid in (("landmark_grid", landmark_grid), ("audio_grid", audio_grid)):
+            if len(grid) != 2 or any(int(g) != g or g < 1 for g in grid):
+                raise ValueError(f"{name} must be two integers >= 1, got {grid}.")
+        if movement_penalty not in MOVEMENT_PENALTIES:
+            raise ValueError(f"movement_penalty must be one of {MOVEMENT_PENALTIES}, got {movement_penalty!r}.")
+        if not movement_weight >= 0:
+            raise ValueError(f"movement_weight must be >= 0, got {movement_weight}.")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
+            )
+
+        self.scene_size = np.array([width, height])
+        self.fov_size = np.array(fov_size, dtype=np.float64)
+        self.head_step = np.array([pan_step, tilt_step], dtype=np.float64)
+        self.n_people_range = (int(n_people_range[0]), int(n_people_range[1]))
+        self.face_low = np.array([face_x_range[0], face_y_range[0]], dtype=np.float64)
+        self.face_high = np.array([face_x_range[1], face_y_range[1]], dtype=np.float64)
+        self.body_scale_range = (float(body_scale_range[0]), float(body_scale_range[1]))
+        self.jitter_std = np.array(jitter_std, dtype=np.float64)
+        self.walk_probability = float(walk_probability)
+        self.walk_speed = float(walk_speed)
+        self.walk_steps_range = (int(walk_steps_range[0]), int(walk_steps_range[1]))
+        self.speak_start_probability = float(speak_start_probability)
+        self.speak_stop_probability = float(speak_stop_probability)
+        self.landmark_grid = (int(landmark_grid[0]), int(landmark_grid[1]))
+        self.audio_grid = (int(audio_grid[0]), int(audio_grid[1]))
+        self.movement_weight = float(movement_weight)
+        self.movement_penalty = movement_penalty
+        self.render_mode = render_mode
+        # The head (FOV centre) is clipped so that the whole FOV stays in the scene.
+        self.head_low = self.fov_size / 2
+        self.head_high = self.scene_size - self.fov_size / 2
+        self.start_head = self.scene_size / 2 if start_head is None else np.array(start_head, dtype=np.float64)
+        if (
+            self.start_head.shape != (2,)
+            or np.any(self.start_head < self.head_low)
+            or np.any(self.start_head > self.head_high)
+        ):
+            raise ValueError(
+                f"start_head must be a point in {self.head_low.tolist()}-{self.head_high.tolist()}, got {start_head}."
+            )
+
+        n_landmarks = len(LANDMARK_NAMES)
+        self._landmark_cells = self.landmark_grid[0] * self.landmark_grid[1]
+        self._audio_offset = n_landmarks * self._landmark_cells
+        self._head_offset = self._audio_offset + self.audio_grid[0] * self.audio_grid[1]
+        high = np.ones(self._head_offset + 2, dtype=np.float32)
+        high[self._head_offset :] = self.scene_size
+        self.observation_space = spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._landmark_index_base = np.arange(n_landmarks) * self._landmark_cells
+        self._observation = np.zeros(self._head_offset + 2, dtype=np.float32)
+        self._head = self.start_head.copy()
+        self._step_count = 0
+        self.place_people(self.scene_size / 2 * np.array([[1.0, 1.3]]))
+        self._task: Any = None
+        self.set_task(self.sample_tasks(1, seed=0)[0])
+
+    # -- task family (subclasses) ---------------------------------------------------------------------
+    def sample_tasks(self, n: int, seed: int) -> list:
+        raise NotImplementedError
+
+    def set_task(self, task: Any) -> None:
+        raise NotImplementedError
+
+    def get_task(self) -> Any:
+        raise NotImplementedError
+
+    def combine(self, components: dict[str, float]) -> float:
+        """The task's reward from the raw components ``{"vis", "aud", "mov"}``."""
+        raise NotImplementedError
+
+    # -- scene ----------------------------------------------------------------------------------------
+    def place_people(
+        self,
+        faces: np.ndarray,
+        scales: np.ndarray | None = None,
+        speaking: np.ndarray | None = None,
+        steps_since_seen: np.ndarray | None = None,
+        head: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Set the scene by hand (for tests and analysis) and return its observation.
+
+        :param faces: face points, shape (N, 2); N may differ from ``n_people_range``.
+        :param scales: body scales, shape (N,) (default 1).
+        :param speaking: bool per person (default nobody speaks).
+        :param steps_since_seen: steps since each person was last seen (default ``inf``, never seen).
+        :param head: the FOV centre (default: keep the current one), clipped to the allowed box.
+        """
+        faces = np.array(faces, dtype=np.float64).reshape(-1, 2)
+        n = len(faces)
+        if n == 0:
+            raise ValueError("place_people needs at least one face.")
+        self._faces = faces
+        self._scales = np.ones(n) if scales is None else np.array(scales, dtype=np.float64).reshape(n)
+        self._speaking = np.zeros(n, dtype=bool) if speaking is None else np.array(speaking, dtype=bool).reshape(n)
+        since = np.full(n, np.inf) if steps_since_seen is None else np.array(steps_since_seen, dtype=np.float64)
+        self._last_seen = self._step_count - since.reshape(n)
+        self._walk_velocity = np.zeros(n)
+        self._walk_steps_left = np.zeros(n, dtype=np.int64)
+        if head is not None:
+            self._head = np.clip(np.asarray(head, dtype=np.float64), self.head_low, self.head_high)
+        return self._observe()
+
+    def landmarks(self) -> np.ndarray:
+        """All body landmarks in scene coordinates, shape (N, 18, 2)."""
+        return self._faces[:, None, :] + self._scales[:, None, None] * SKELETON_TEMPLATE
+
+    def faces_in_view(self) -> np.ndarray:
+        """Bool per person: whether the face point lies in the current FOV."""
+        return np.all(np.abs(self._faces - self._head) < self.fov_size / 2, axis=1)
+
+    # -- dynamics -------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        n = int(rng.integers(self.n_people_range[0], self.n_people_range[1] + 1))
+        faces = rng.uniform(self.face_low, self.face_high, size=(n, 2))
+        scales = rng.uniform(*self.body_scale_range, size=n)
+        # Start the speaking chain in its stationary distribution so the first steps look like the rest.
+        p_speaking = self.speak_start_probability / max(
+            self.speak_start_probability + self.speak_stop_probability, 1e-12
+        )
+        speaking = rng.random(n) < p_speaking
+        self._step_count = 0
+        self._head = self.start_head.copy()
+        observation = self.place_people(faces, scales, speaking, head=self._head)
+        # The first frame counts as a sighting of the faces already in view.
+        self._last_seen[self.faces_in_view()] = 0
+        return observation, {}
+
+    def step(self, action: np.ndarray):
+        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        previous = self._head
+        self._head = np.minimum(np.maximum(previous + self.head_step * action, self.head_low), self.head_high)
+        if self.movement_penalty == "displacement":
+            movement = math.hypot(self._head[0] - previous[0], self._head[1] - previous[1])
+        else:
+            movement = math.hypot(action[0], action[1])
+        self._step_count += 1
+        self._move_people()
+        in_view = self.faces_in_view()
+        components = gaze_reward_components(
+            in_view, self._step_count - self._last_seen[:], self._speaking, movement, self.movement_weight
+        )
+        self._last_seen[in_view] = self._step_count
+        info = {"reward_components": components}
+        return self._observe(), self.combine(components), False, False, info
+
+    def _move_people(self) -> None:
+        """Jitter, occasional horizontal walks and the speaking Markov chain, vectorised over people."""
+        n = len(self._faces)
+        uniforms = self.np_random.random((4, n))
+        jitter = self.np_random.standard_normal((n, 2)) * self.jitter_std
+        start = (self._walk_steps_left == 0) & (uniforms[0] < self.walk_probability)
+        low, high = self.walk_steps_range
+        self._walk_steps_left[start] = low + (uniforms[2][start] * (high - low + 1)).astype(np.int64)
+        self._walk_velocity[start] = np.where(uniforms[1][start] < 0.5, -self.walk_speed, self.walk_speed)
+        self._faces += jitter
+        self._faces[:, 0] += self._walk_velocity
+        self._walk_steps_left[self._walk_steps_left > 0] -= 1
+        self._walk_velocity[self._walk_steps_left == 0] = 0.0
+        # Keep people inside their band; a walker reaching a side turns back.
+        clipped = np.clip(self._faces, self.face_low, self.face_high)
+        bounced = clipped[:, 0] != self._faces[:, 0]
+        self._walk_velocity[bounced] *= -1.0
+        self._faces = clipped
+        self._speaking = np.where(
+            self._speaking, uniforms[3] >= self.speak_stop_probability, uniforms[3] < self.speak_start_probability
+        )
+
+    def _observe(self) -> np.ndarray:
+        observation = self._observation
+        observation.fill(0.0)
+        grid = self.landmark_grid
+        # Landmark cells over the FOV: 18 maps, each flattened as x cell * grid_y + y cell.
+        corner = self._head - self.fov_size / 2
+        cells = np.floor((self.landmarks() - corner) * (np.array(grid) / self.fov_size)).astype(np.int64)
+        inside = (cells[..., 0] >= 0) & (cells[..., 0] < grid[0]) & (cells[..., 1] >= 0) & (cells[..., 1] < grid[1])
+        flat = self._landmark_index_base + cells[..., 0] * grid[1] + cells[..., 1]
+        observation[flat[inside]] = 1.0
+        # Audio cells over the whole scene, where a speaking face is.
+        audio = self.audio_grid
+        speaker_cells = np.floor(self._faces[self._speaking] * (np.array(audio) / self.scene_size)).astype(np.int64)
+        speaker_cells = np.minimum(speaker_cells, np.array(audio) - 1)
+        observation[self._audio_offset + speaker_cells[:, 0] * audio[1] + speaker_cells[:, 1]] = 1.0
+        observation[self._head_offset :] = self._head
+        return observation.copy()
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        pixels_per_unit = 250
+        width, height = (round(float(v) * pixels_per_unit) for v in self.scene_size)
+        canvas = Canvas(width, height, (0.0, self.scene_size[0]), (0.0, self.scene_size[1]), background=(235, 235, 228))
+        landmarks = self.landmarks()
+        for person, points in enumerate(landmarks):
+            body = (200, 70, 50) if self._speaking[person] else (90, 90, 110)
+            for a, b in SKELETON_EDGES:
+                canvas.segment(points[a], points[b], 0.008, body)
+            for point in points:
+                canvas.disc(point, 0.008, (40, 40, 40))
+            if self._speaking[person]:
+                canvas.ring(self._faces[person], 0.05, 0.01, (220, 40, 40))
+            canvas.disc(self._faces[person], 0.025, (240, 180, 140))
+        lower, upper = self._head - self.fov_size / 2, self._head + self.fov_size / 2
+        canvas.rectangle(lower, upper, (30, 90, 220), fill=False, width=0.008)
+        canvas.disc(self._head, 0.01, (30, 90, 220))
+        return canvas.image
+
+
+_DOCSTRING_COMMON = """
+    **Scene**: ``[0, 2] x [0, 1]`` with 2-5 people (drawn per episode). Each person has a face point
+    (``x ~ U(0.1, 1.9)``, ``y ~ U(0.55, 0.8)``) and 18 COCO body landmarks from one skeleton template below it,
+    scaled by ``U(0.8, 1.2)``. People jitter (std 0.01 horizontally, 0.003 vertically), start walking sideways
+    at 0.02 per step for 10-50 steps with probability 0.02 per step, and speak by a two-state Markov chain
+    (silent -> speaking 0.02, speaking -> silent 0.10). The camera's field of view (FOV) is 0.4 x 0.3,
+    centred on the head position ``c``, which starts at the scene centre and is clipped to
+    ``[0.2, 1.8] x [0.15, 0.85]``.
+
+    **Observation** ``Box(0, high, (996,))``:
+
+    | index    | meaning                                                                                    |
+    |----------|--------------------------------------------------------------------------------------------|
+    | 0-881    | 18 landmark maps of 7 x 7 cells over the FOV (landmark ``l``, x cell ``i``, y cell ``j`` at |
+    |          | ``49 l + 7 i + j``); a cell is 1 where that landmark of any person falls                   |
+    | 882-993  | audio map of 14 x 8 cells over the scene (``882 + 8 i + j``); 1 where a speaking face is     |
+    | 994-995  | the head position ``c`` (scene units)                                                      |
+
+    **Action** ``Box(-1, 1, (2,))``: pan and tilt, ``c += (0.16 a_pan, 0.11 a_tilt)``, then clipped.
+
+    **Reward components** (``info["reward_components"]``):
+
+    - ``vis``: sum over faces in the FOV of ``2 - exp(-t_p)``, ``t_p`` the steps since person ``p`` was last
+      in view before this frame (never seen: ``+2``). Faces in view at ``reset`` count as seen at step 0.
+    - ``aud``: 0 if nobody speaks, -0.5 if nobody speaking is in the FOV, else 2 per speaker in the FOV.
+    - ``mov``: ``-16 |displacement of c|`` (``movement_penalty="action"``: ``-16 |a|``, the paper's literal
+      reading).
+
+    **Episode end**: never terminates; ``gym.make`` truncates after 1000 steps.
+
+    All constants are constructor keywords: ``scene_size``, ``fov_size``, ``pan_step``, ``tilt_step``,
+    ``n_people_range``, ``face_x_range``, ``face_y_range``, ``body_scale_range``, ``jitter_std``,
+    ``walk_probability``, ``walk_speed``, ``walk_steps_range``, ``speak_start_probability``,
+    ``speak_stop_probability``, ``landmark_grid``, ``audio_grid``, ``movement_weight``, ``movement_penalty``,
+    ``start_head`` (default the scene centre) and ``render_mode`` (``None`` or ``"rgb_array"``).
+    Hand-built scenes: :meth:`place_people`; pure reward: :func:`gaze_reward_components`.
+"""
+
+
+class GazeControlEnv(_GazeControlBase):
+    __doc__ = (
+        """Gaze control with linear tasks: ``R = w_vis R_vis + w_aud R_aud + w_mov R_mov``.
+
+    **Task**: the weights ``w``, a float array of shape (3,) in the order (vis, aud, mov); ``sample_tasks``
+    draws them uniformly from the simplex (Dirichlet(1, 1, 1)). The task persists across ``reset``.
+"""
+        + _DOCSTRING_COMMON
+    )
+
+    def sample_tasks(self, n: int, seed: int) -> list[np.ndarray]:
+        """Draw ``n`` weight vectors uniformly on the simplex; a pure function of ``seed``."""
+        if n < 0:
+            raise ValueError(f"n must be >= 0, got {n}.")
+        return list(np.random.default_rng(seed).dirichlet(np.ones(len(COMPONENT_NAMES)), size=n))
+
+    def set_task(self, task: np.ndarray) -> None:
+        """Set the component weights for the following episodes."""
+        weights = np.asarray(task, dtype=np.float64)
+        if weights.shape != (len(COMPONENT_NAMES),) or not np.all(np.isfinite(weights)):
+            raise ValueError(
+                f"A linear gaze task is a finite weight vector of shape (3,) for {COMPONENT_NAMES}, got {task!r}."
+            )
+        self._task = weights.copy()
+
+    def get_task(self) -> np.ndarray:
+        """Return a copy of the weights."""
+        return self._task.copy()
+
+    def combine(self, components: dict[str, float]) -> float:
+        weights = self._task
+        return float(weights[0] * components["vis"] + weights[1] * components["aud"] + weights[2] * components["mov"])
+
+
+class GazeControlNonLinearEnv(_GazeControlBase):
+    __doc__ = (
+        """Gaze control with non-linear tasks: ``R = f(R_vis, R_aud, R_mov)`` with ``f`` a random small MLP.
+
+    **Task**: a dict with ``"weights"`` (list of arrays of shapes (3, h_1), (h_1, h_2), ..., (h_L, 1)),
+    ``"biases"`` (list of arrays of shapes (h_1,), ..., (1,)) and ``"sigmoid"`` (bool array of shape (L,),
+    the activation of each hidden layer: sigmoid if true, else the identity). ``sample_tasks`` draws ``L``
+    uniformly in ``hidden_layers_range`` (1-3), each width uniformly in ``hidden_units_range`` (4-6), each
+    activation a sigmoid with probability ``sigmoid_probability`` (0.75), and all weights and biases from
+    N(0, 1). The output layer is linear. The task persists across ``reset``.
+
+    :param hidden_layers_range: interval of the number of hidden layers.
+    :param hidden_units_range: interval of the width of each hidden layer.
+    :param sigmoid_probability: probability that a hidden layer's activation is a sigmoid.
+"""
+        + _DOCSTRING_COMMON
+    )
+
+    def __init__(
+        self,
+        hidden_layers_range: tuple[int, int] = (1, 3),
+        hidden_units_range: tuple[int, int] = (4, 6),
+        sigmoid_probability: float = 0.75,
+        **kwargs: Any,
+    ):
+        for name, (low, high) in (
+            ("hidden_layers_range", hidden_layers_range),
+            ("hidden_units_range", hidden_units_range),
+        ):
+            if int(low) != low or int(high) != high or not 1 <= low <= high:
+                raise ValueError(f"{name} must be integers (low, high) with 1 <= low <= high, got {(low, high)}.")
+        if not 0 <= sigmoid_probability <= 1:
+            raise ValueError(f"sigmoid_probability must be a probability in [0, 1], got {sigmoid_probability}.")
+        self.hidden_layers_range = (int(hidden_layers_range[0]), int(hidden_layers_range[1]))
+        self.hidden_units_range = (int(hidden_units_range[0]), int(hidden_units_range[1]))
+        self.sigmoid_probability = float(sigmoid_probability)
+        super().__init__(**kwargs)
+
+    def sample_tasks(self, n: int, seed: int) -> list[dict[str, Any]]:
+        """Draw ``n`` random MLPs; a pure function of ``seed``."""
+        if n < 0:
+            raise ValueError(f"n must be >= 0, got {n}.")
+        rng = np.random.default_rng(seed)
+        tasks = []
+        for _ in range(n):
+            n_hidden = int(rng.integers(self.hidden_layers_range[0], self.hidden_layers_range[1] + 1))
+            widths = rng.integers(self.hidden_units_range[0], self.hidden_units_range[1] + 1, size=n_hidden)
+            sizes = [len(COMPONENT_NAMES), *map(int, widths), 1]
+            weights = [rng.standard_normal((a, b)) for a, b in itertools.pairwise(sizes)]
+            biases = [rng.standard_normal(b) for b in sizes[1:]]
+            sigmoid = rng.random(n_hidden) < self.sigmoid_probability
+            tasks.append({"weights": weights, "biases": biases, "sigmoid": sigmoid})
+        return tasks
+
+    def set_task(self, task: dict[str, Any]) -> None:
+        """Set the reward MLP for the following episodes (validated layer by layer)."""
+        expected = "a dict with 'weights', 'biases' (lists of arrays) and 'sigmoid' (bool array, one per hidden layer)"
+        if not isinstance(task, dict) or set(task) != {"weights", "biases", "sigmoid"}:
+            raise ValueError(f"A non-linear gaze task is {expected}, got {task!r}.")
+        weights = [np.array(w, dtype=np.float64) for w in task["weights"]]
+        biases = [np.array(b, dtype=np.float64) for b in task["biases"]]
+        sigmoid = np.array(task["sigmoid"], dtype=bool).reshape(-1)
+        if len(weights) < 1 or len(biases) != len(weights) or len(sigmoid) != len(weights) - 1:
+            raise ValueError(
+                f"A non-linear gaze task is {expected}; got {len(weights)} weights, {len(biases)} biases and "
+                f"{len(sigmoid)} activations (need L + 1, L + 1 and L)."
+            )
+        width = len(COMPONENT_NAMES)
+        for index, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            out = 1 if index == len(weights) - 1 else (w.shape[1] if w.ndim == 2 else -1)
+            if w.ndim != 2 or w.shape[0] != width or w.shape[1] != out or b.shape != (out,):
+                raise ValueError(
+                    f"Layer {index} of a non-linear gaze task must have weights ({width}, h) and biases (h,), the last "
+                    f"layer h = 1; got {w.shape} and {b.shape}."
+                )
+            if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+                raise ValueError(f"Layer {index} of a non-linear gaze task has non-finite values.")
+            width = out
+        self._task = {"weights": weights, "biases": biases, "sigmoid": sigmoid}
+
+    def get_task(self) -> dict[str, Any]:
+        """Return a deep copy of the MLP."""
+        return {
+            "weights": [w.copy() for w in self._task["weights"]],
+            "biases": [b.copy() for b in self._task["biases"]],
+            "sigmoid": self._task["sigmoid"].copy(),
+        }
+
+    def combine(self, components: dict[str, float]) -> float:
+        hidden = np.array([components["vis"], components["aud"], components["mov"]])
+        layers = list(zip(self._task["weights"], self._task["biases"], strict=True))
+        for (w, b), use_sigmoid in zip(layers[:-1], self._task["sigmoid"], strict=True):
+            hidden = hidden @ w + b
+            if use_sigmoid:
+                hidden = 1.0 / (1.0 + np.exp(-hidden))
+        w, b = layers[-1]
+        return float((hidden @ w + b)[0])
