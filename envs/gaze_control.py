@@ -245,7 +245,8 @@ class _GazeControlBase(gym.Env):
         :param faces: face points, shape (N, 2); N may differ from ``n_people_range``.
         :param scales: body scales, shape (N,) (default 1).
         :param speaking: bool per person (default nobody speaks).
-        :param steps_since_seen: steps since each person was last seen (default ``inf``, never seen).
+        :param steps_since_seen: ``t_p`` as the next ``step`` will count it: 1 = seen in the current frame
+            (default ``inf``, never seen).
         :param head: the FOV centre (default: keep the current one), clipped to the allowed box.
         """
         faces = np.array(faces, dtype=np.float64).reshape(-1, 2)
@@ -256,7 +257,7 @@ class _GazeControlBase(gym.Env):
         self._scales = np.ones(n) if scales is None else np.array(scales, dtype=np.float64).reshape(n)
         self._speaking = np.zeros(n, dtype=bool) if speaking is None else np.array(speaking, dtype=bool).reshape(n)
         since = np.full(n, np.inf) if steps_since_seen is None else np.array(steps_since_seen, dtype=np.float64)
-        self._last_seen = self._step_count - since.reshape(n)
+        self._last_seen = self._step_count + 1 - since.reshape(n)
         self._walk_velocity = np.zeros(n)
         self._walk_steps_left = np.zeros(n, dtype=np.int64)
         if head is not None:
@@ -427,7 +428,10 @@ class GazeControlEnv(_GazeControlBase):
 
     def set_task(self, task: np.ndarray) -> None:
         """Set the component weights for the following episodes."""
-        weights = np.asarray(task, dtype=np.float64)
+        try:
+            weights = np.asarray(task, dtype=np.float64)
+        except (TypeError, ValueError):
+            weights = np.full(0, np.nan)
         if weights.shape != (len(COMPONENT_NAMES),) or not np.all(np.isfinite(weights)):
             raise ValueError(
                 f"A linear gaze task is a finite weight vector of shape (3,) for {COMPONENT_NAMES}, got {task!r}."

@@ -308,7 +308,10 @@ class SocialNavigationEnv(gym.Env):
 
     def set_task(self, task: np.ndarray) -> None:
         """Set the component weights for the following episodes (they persist across ``reset``)."""
-        weights = np.asarray(task, dtype=np.float64)
+        try:
+            weights = np.asarray(task, dtype=np.float64)
+        except (TypeError, ValueError):
+            weights = np.full(0, np.nan)
         if weights.shape != (len(COMPONENT_NAMES),) or not np.all(np.isfinite(weights)):
             raise ValueError(
                 f"A social navigation task is a finite weight vector of shape (5,) for {COMPONENT_NAMES}, got {task!r}."

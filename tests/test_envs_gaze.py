@@ -1,0 +1,220 @@
+"""Gaze control: reward components on hand-built scenes, landmark and audio maps, task families, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.gaze_control import (
+    LANDMARK_NAMES,
+    SKELETON_TEMPLATE,
+    GazeControlEnv,
+    GazeControlNonLinearEnv,
+    gaze_reward_components,
+)
+
+STILL = {"jitter_std": (0.0, 0.0), "walk_probability": 0.0, "speak_start_probability": 0.0}
+STILL_SPEAKERS = {**STILL, "speak_stop_probability": 0.0}
+NO_ACTION = np.zeros(2, dtype=np.float32)
+LANDMARK_CELLS = 49
+AUDIO_OFFSET = 18 * LANDMARK_CELLS
+
+
+def still_env(**kwargs) -> GazeControlEnv:
+    """A linear-task env whose people neither move nor change speaking state, reset and ready."""
+    env = GazeControlEnv(**{**STILL_SPEAKERS, **kwargs})
+    env.reset(seed=0)
+    return env
+
+
+@pytest.mark.parametrize("env_class", [GazeControlEnv, GazeControlNonLinearEnv])
+def test_spaces_match_the_paper(env_class):
+    env = env_class()
+    assert env.observation_space.shape == (996,)
+    assert env.action_space.shape == (2,)
+    assert len(LANDMARK_NAMES) == len(SKELETON_TEMPLATE) == 18
+
+
+def test_pure_reward_components():
+    never = np.array([np.inf])
+    in_view, out_of_view = np.array([True]), np.array([False])
+    speaking, silent = np.array([True]), np.array([False])
+    assert gaze_reward_components(in_view, np.array([3.0]), silent, 0.0)["vis"] == pytest.approx(2 - np.exp(-3))
+    assert gaze_reward_components(in_view, never, silent, 0.0)["vis"] == pytest.approx(2.0)
+    assert gaze_reward_components(out_of_view, never, silent, 0.0)["vis"] == 0.0
+    assert gaze_reward_components(out_of_view, never, speaking, 0.0)["aud"] == -0.5
+    assert gaze_reward_components(in_view, never, silent, 0.0)["aud"] == 0.0
+    two_speakers = gaze_reward_components(np.array([True, True, False]), np.ones(3), np.ones(3, bool), 0.0)
+    assert two_speakers["aud"] == 4.0  # the third speaker is out of view but two are in it
+    assert gaze_reward_components(out_of_view, never, silent, 0.1)["mov"] == pytest.approx(-1.6)
+
+
+def test_a_face_in_view_last_seen_3_steps_ago_gives_2_minus_exp_minus_3():
+    env = still_env()
+    env.place_people([[1.0, 0.55]], steps_since_seen=[3], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(NO_ACTION)
+    assert info["reward_components"]["vis"] == pytest.approx(2 - np.exp(-3))
+    _, _, _, _, info = env.step(NO_ACTION)  # seen on the previous frame
+    assert info["reward_components"]["vis"] == pytest.approx(2 - np.exp(-1))
+
+
+def test_a_never_seen_face_gives_2_and_faces_outside_give_nothing():
+    env = still_env()
+    env.place_people([[1.0, 0.55], [1.5, 0.55]], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(NO_ACTION)
+    assert info["reward_components"]["vis"] == pytest.approx(2.0)
+
+
+def test_speakers_out_of_view_give_minus_half_and_in_view_two_each():
+    env = still_env()
+    env.place_people([[1.0, 0.55], [1.5, 0.6]], speaking=[False, True], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(NO_ACTION)
+    assert info["reward_components"]["aud"] == -0.5
+    env.place_people([[1.0, 0.55], [1.1, 0.6]], speaking=[True, True], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(NO_ACTION)
+    assert info["reward_components"]["aud"] == 4.0
+    env.place_people([[1.0, 0.55]], speaking=[False], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(NO_ACTION)
+    assert info["reward_components"]["aud"] == 0.0
+
+
+def test_movement_penalty_is_16_times_the_displacement_and_respects_clipping():
+    env = still_env()
+    env.place_people([[0.3, 0.7]], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(np.array([1.0, 1.0], dtype=np.float32))
+    assert info["reward_components"]["mov"] == pytest.approx(-16 * np.hypot(0.16, 0.11))
+    np.testing.assert_allclose(env._head, [1.16, 0.61])
+    env.place_people([[0.3, 0.7]], head=(1.8, 0.5))  # at the right edge: the head cannot pan further
+    _, _, _, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+    assert info["reward_components"]["mov"] == 0.0
+    literal = still_env(movement_penalty="action")
+    literal.place_people([[0.3, 0.7]], head=(1.8, 0.5))
+    _, _, _, _, info = literal.step(np.array([1.0, 0.0], dtype=np.float32))
+    assert info["reward_components"]["mov"] == -16.0
+
+
+def test_linear_reward_is_the_weighted_sum_of_components():
+    env = still_env()
+    env.set_task(np.array([0.5, 0.3, 0.2]))
+    env.place_people([[1.0, 0.55], [1.5, 0.6]], speaking=[False, True], head=(1.0, 0.5))
+    _, reward, _, _, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+    c = info["reward_components"]
+    assert reward == pytest.approx(0.5 * c["vis"] + 0.3 * c["aud"] + 0.2 * c["mov"])
+
+
+def test_landmark_maps_place_each_landmark_in_its_fov_cell():
+    env = still_env()
+    observation = env.place_people([[1.0, 0.5]], scales=[1.0], head=(1.0, 0.5))
+    maps = observation[:AUDIO_OFFSET].reshape(18, 7, 7)
+    # FOV [0.8, 1.2] x [0.35, 0.65], cells of 0.4/7 x 0.3/7.
+    assert maps[0, 3, 3] == 1  # nose at the centre
+    assert maps[1, 3, 2] == 1  # neck 0.05 below: y cell floor(0.10 / 0.3 * 7) = 2
+    assert maps[2, 2, 2] == 1  # right shoulder 0.04 left: x cell floor(0.16 / 0.4 * 7) = 2
+    assert maps[10].sum() == 0 and maps[13].sum() == 0  # ankles 0.38 below are out of the FOV
+    inside = np.all(np.abs(SKELETON_TEMPLATE) < [0.2, 0.15], axis=1)
+    assert maps.reshape(18, -1).sum(axis=1).tolist() == inside.astype(int).tolist()
+    np.testing.assert_allclose(observation[-2:], [1.0, 0.5])
+
+
+def test_landmark_maps_are_relative_to_the_current_fov():
+    env = still_env()
+    observation = env.place_people([[1.0, 0.5]], head=(1.6, 0.5))
+    assert observation[:AUDIO_OFFSET].sum() == 0  # the person is 0.6 left of the FOV centre
+
+
+def test_audio_map_marks_speaking_faces_over_the_whole_scene():
+    env = still_env()
+    observation = env.place_people([[1.0, 0.65], [0.3, 0.7], [1.999, 0.6]], speaking=[True, False, True])
+    audio = observation[AUDIO_OFFSET:-2].reshape(14, 8)
+    assert audio[7, 5] == 1  # (1.0, 0.65): x cell floor(1.0 / 2 * 14) = 7, y cell floor(0.65 * 8) = 5
+    assert audio[13, 4] == 1  # the right edge stays in the last column
+    assert audio.sum() == 2  # the silent person is not on the map
+
+
+def test_people_stay_in_the_scene_and_their_number_follows_the_range():
+    env = GazeControlEnv(walk_probability=0.5)
+    counts = set()
+    for seed in range(30):
+        env.reset(seed=seed)
+        counts.add(len(env._faces))
+    assert counts == {2, 3, 4, 5}
+    for _ in range(500):
+        env.step(NO_ACTION)
+        assert np.all(env._faces >= env.face_low) and np.all(env._faces <= env.face_high)
+        assert np.all(env.landmarks() >= 0) and np.all(env.landmarks() <= env.scene_size)
+
+
+def test_linear_tasks_are_on_the_simplex():
+    weights = np.array(GazeControlEnv().sample_tasks(100, seed=0))
+    assert weights.shape == (100, 3)
+    assert np.all(weights >= 0)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+
+
+def test_non_linear_tasks_are_mlps_of_1_to_3_hidden_layers_of_4_to_6_units():
+    env = GazeControlNonLinearEnv()
+    tasks = env.sample_tasks(200, seed=0)
+    depths, widths, sigmoids = set(), set(), []
+    for task in tasks:
+        hidden = task["weights"][:-1]
+        depths.add(len(hidden))
+        widths.update(w.shape[1] for w in hidden)
+        sigmoids.extend(task["sigmoid"])
+        assert task["weights"][0].shape[0] == 3 and task["weights"][-1].shape[1] == 1
+    assert depths == {1, 2, 3}
+    assert widths == {4, 5, 6}
+    assert 0.65 < np.mean(sigmoids) < 0.85
+
+
+def test_non_linear_reward_is_the_task_mlp_of_the_components():
+    env = GazeControlNonLinearEnv(**STILL_SPEAKERS)
+    env.reset(seed=0)
+    task = {
+        "weights": [np.array([[1.0, -1.0, 0.5, 0.0], [0.0, 2.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]]), np.ones((4, 1))],
+        "biases": [np.array([0.1, 0.2, 0.3, 0.4]), np.array([-1.0])],
+        "sigmoid": np.array([True]),
+    }
+    env.set_task(task)
+    env.place_people([[1.0, 0.55], [1.5, 0.6]], speaking=[False, True], head=(1.0, 0.5))
+    _, reward, _, _, info = env.step(np.array([0.3, 0.0], dtype=np.float32))
+    x = np.array([info["reward_components"][k] for k in ("vis", "aud", "mov")])
+    hidden = 1 / (1 + np.exp(-(x @ task["weights"][0] + task["biases"][0])))
+    assert reward == pytest.approx(float((hidden @ task["weights"][1] + task["biases"][1])[0]))
+
+
+def test_non_linear_set_task_checks_the_layer_shapes():
+    env = GazeControlNonLinearEnv()
+    task = env.sample_tasks(1, seed=0)[0]
+    broken = {**task, "weights": [np.ones((2, 4)), *task["weights"][1:]]}
+    with pytest.raises(ValueError, match="Layer 0"):
+        env.set_task(broken)
+    with pytest.raises(ValueError, match="activations"):
+        env.set_task({**task, "sigmoid": np.ones(7, bool)})
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"n_people_range": (0, 0)}, "n_people_range"),
+        ({"n_people_range": (4, 2)}, "n_people_range"),
+        ({"scene_size": (-2.0, 1.0)}, "scene_size"),
+        ({"fov_size": (3.0, 0.3)}, "fov_size"),
+        ({"face_y_range": (0.5, 1.5)}, "face_y_range"),
+        ({"walk_probability": 1.5}, "walk_probability"),
+        ({"landmark_grid": (0, 7)}, "landmark_grid"),
+        ({"movement_penalty": "norm"}, "movement_penalty"),
+        ({"start_head": (0.0, 0.0)}, "start_head"),
+    ],
+)
+def test_bad_constructor_arguments_raise_clear_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        GazeControlEnv(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"hidden_layers_range": (0, 3)}, "hidden_layers_range"), ({"sigmoid_probability": -0.1}, "sigmoid_probability")],
+)
+def test_bad_non_linear_arguments_raise_clear_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        GazeControlNonLinearEnv(**kwargs)
