@@ -66,6 +66,7 @@ class ContextEncoder(nn.Module):
         self.net = nn.Sequential(*layers)
         self.context_dim = context_dim
         self.latent_dim = latent_dim
+        self.optimizer: th.optim.Optimizer
 
     def factors(self, context: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Per-transition factors ``(means, variances)``, each ``[..., transitions, latent_dim]``."""

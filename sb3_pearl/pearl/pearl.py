@@ -22,8 +22,8 @@ from torch.nn import functional as F
 
 from sb3_pearl.buffers import MultiTaskReplayBuffer
 from sb3_pearl.callbacks import iteration_callbacks
-from sb3_pearl.encoder import kl_to_standard_normal, product_of_gaussians
-from sb3_pearl.pearl.policies import ContextPolicy, RBFContextPolicy
+from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
+from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
@@ -87,6 +87,10 @@ class PEARL(OffPolicyAlgorithm):
     }
     policy: ContextPolicy
     replay_buffer: MultiTaskReplayBuffer  # type: ignore[assignment]
+    actor: ContextActor
+    critic: ContextCritic
+    critic_target: ContextCritic
+    encoder: ContextEncoder
 
     def __init__(
         self,

@@ -1,0 +1,191 @@
+"""Learning check on the point robot: does PEARL close the gap between a task-blind SAC and the oracle?
+
+Three references on the 20 meta-test tasks, all in the paper's protocol (PEARL: 200 exploration steps
+with z from the prior, then one episode with the posterior-mean z; the others: one episode):
+
+- oracle: moves straight to the true goal (the best possible return);
+- task-blind SAC: one SB3 SAC trained over all training tasks (a random one per episode) without z;
+- RBF-PEARL and vanilla PEARL, meta-trained with the small CPU configuration below.
+
+The score of a method is ``(return - blind) / (oracle - blind)``, the fraction of the gap it closes.
+Runs go two at a time in separate processes (one torch thread each). Writes ``summary.json``, one
+``evaluations.npz`` per PEARL variant and ``learning_curves.png`` into ``--out``.
+
+    python experiments/point_robot_learning_check.py [--out results/point_robot_learning_check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import gymnasium as gym
+import numpy as np
+
+ENV_ID = "SocialRL/PointRobot-v0"
+EVAL_SEED = 1000
+PEARL_CONFIG = dict(
+    latent_dim=5,
+    n_train_tasks=40,
+    n_test_tasks=20,
+    n_initial_steps=200,
+    n_tasks_per_iteration=5,
+    n_prior_steps=100,
+    n_posterior_steps=0,
+    n_extra_posterior_steps=100,
+    gradient_steps=200,
+    meta_batch_size=10,
+    batch_size=128,
+    context_batch_size=64,
+    kl_lambda=0.1,
+    learning_rate=3e-4,
+)
+PEARL_NETS = {"net_arch": [128, 128, 128], "encoder_net_arch": [128, 128, 128]}
+VARIANTS = {
+    "rbf_pearl": ("RBFContextPolicy", {}),
+    "vanilla_pearl": ("ContextPolicy", {}),
+}
+
+
+def oracle_returns(tasks: list[np.ndarray]) -> np.ndarray:
+    """Returns of the policy that moves straight to each task's goal (one episode per task)."""
+    import envs  # noqa: F401
+
+    env = gym.make(ENV_ID)
+    returns = []
+    for index, goal in enumerate(tasks):
+        env.unwrapped.set_task(goal)
+        obs, _ = env.reset(seed=EVAL_SEED + index)
+        total, done = 0.0, False
+        while not done:
+            action = np.clip((goal - obs) / env.unwrapped.max_step, -1, 1)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += reward
+            done = terminated or truncated
+        returns.append(total)
+    return np.array(returns)
+
+
+class RandomTrainTask(gym.Wrapper):
+    """Draws one of the training tasks at every reset, so a plain SAC trains over the task distribution."""
+
+    def __init__(self, env: gym.Env, tasks: list, seed: int):
+        super().__init__(env)
+        self.tasks = tasks
+        self.task_rng = np.random.default_rng(seed)
+
+    def reset(self, **kwargs):
+        self.env.unwrapped.set_task(self.tasks[self.task_rng.integers(len(self.tasks))])
+        return self.env.reset(**kwargs)
+
+
+def run_blind_sac(train_tasks: list, test_tasks: list, total_timesteps: int, seed: int) -> dict:
+    import torch as th
+    from stable_baselines3 import SAC
+
+    import envs  # noqa: F401
+
+    th.set_num_threads(1)
+    start = time.time()
+    env = RandomTrainTask(gym.make(ENV_ID), train_tasks, seed)
+    model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [128, 128]}, seed=seed, verbose=0)
+    model.learn(total_timesteps)
+    eval_env = gym.make(ENV_ID)
+    returns = []
+    for index, task in enumerate(test_tasks):
+        eval_env.unwrapped.set_task(task)
+        obs, _ = eval_env.reset(seed=EVAL_SEED + index)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = eval_env.step(action)
+            total += reward
+            done = terminated or truncated
+        returns.append(total)
+    return {"returns": returns, "seconds": time.time() - start}
+
+
+def run_pearl(name: str, total_timesteps: int, seed: int, out: str) -> dict:
+    import torch as th
+
+    import envs  # noqa: F401
+    from sb3_pearl import PEARL, MetaEvalCallback, evaluate_meta
+
+    th.set_num_threads(1)
+    start = time.time()
+    policy, policy_kwargs = VARIANTS[name]
+    model = PEARL(policy, gym.make(ENV_ID), policy_kwargs={**PEARL_NETS, **policy_kwargs}, seed=seed, **PEARL_CONFIG)
+    callback = MetaEvalCallback(
+        gym.make(ENV_ID), eval_freq=10, log_path=os.path.join(out, name), seed=EVAL_SEED, verbose=0
+    )
+    model.learn(total_timesteps, callback=callback)
+    returns, _ = evaluate_meta(model, gym.make(ENV_ID), model.test_tasks, n_explore_steps=200, seed=EVAL_SEED)
+    model.save(os.path.join(out, name, "model.zip"))
+    return {"returns": returns[:, 0].tolist(), "seconds": time.time() - start}
+
+
+def plot(summary: dict, out: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 4))
+    for name in VARIANTS:
+        data = np.load(os.path.join(out, name, "evaluations.npz"))
+        axis.plot(data["timesteps"], data["results"].mean(axis=1), marker="o", label=name)
+    for name, style in (("oracle", "--"), ("blind_sac", ":")):
+        axis.axhline(summary[name]["mean"], linestyle=style, color="grey", label=name)
+    axis.set_xlabel("meta-training environment steps")
+    axis.set_ylabel("meta-test return (20 tasks)")
+    axis.set_title("Point robot: PEARL after 200 exploration steps")
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(os.path.join(out, "learning_curves.png"), dpi=120)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default="results/point_robot_learning_check")
+    parser.add_argument("--pearl-timesteps", type=int, default=40_000)
+    parser.add_argument("--sac-timesteps", type=int, default=20_000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+
+    import envs  # noqa: F401
+    from sb3_pearl.tasks import derive_task_seeds
+
+    env = gym.make(ENV_ID).unwrapped
+    train_seed, test_seed = derive_task_seeds(0)
+    train_tasks = env.sample_tasks(PEARL_CONFIG["n_train_tasks"], train_seed)
+    test_tasks = env.sample_tasks(PEARL_CONFIG["n_test_tasks"], test_seed)
+
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(run_pearl, name, args.pearl_timesteps, args.seed, args.out) for name in VARIANTS}
+        futures["blind_sac"] = pool.submit(run_blind_sac, train_tasks, test_tasks, args.sac_timesteps, args.seed)
+        results = {name: future.result() for name, future in futures.items()}
+    results["oracle"] = {"returns": oracle_returns(test_tasks).tolist(), "seconds": 0.0}
+
+    oracle, blind = np.mean(results["oracle"]["returns"]), np.mean(results["blind_sac"]["returns"])
+    summary = {"config": {**PEARL_CONFIG, **PEARL_NETS, **vars(args)}}
+    for name, result in results.items():
+        mean = float(np.mean(result["returns"]))
+        summary[name] = {
+            "mean": mean,
+            "std": float(np.std(result["returns"])),
+            "gap_closed": float((mean - blind) / (oracle - blind)),
+            "seconds": result["seconds"],
+        }
+        print(f"{name:14s} return {mean:8.2f} +/- {summary[name]['std']:5.2f}   gap closed "
+              f"{summary[name]['gap_closed']:5.2f}   ({result['seconds']:.0f} s)")
+    with open(os.path.join(args.out, "summary.json"), "w") as file:
+        json.dump(summary, file, indent=2)
+    plot(summary, args.out)
+
+
+if __name__ == "__main__":
+    main()
