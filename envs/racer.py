@@ -231,9 +231,11 @@ class RacerEnv(gym.Env):
             color = palette[k % len(palette)]
             light = tuple(int(c + 0.55 * (255 - c)) for c in color)
             for j in range(int(self._task["n_components"][k])):
-                width = max(2 * np.sqrt(self._task["sigma"][k, j]), 0.006)
+                # The band where the marker's bump exceeds half its peak: |d - mu| < sqrt(sigma ln 2).
+                width = 2 * np.sqrt(self._task["sigma"][k, j] * np.log(2))
                 for dx, dy in offsets:
                     canvas.ring(marker + np.array([dx, dy]), self._task["mu"][k, j], width, light)
+                    canvas.ring(marker + np.array([dx, dy]), self._task["mu"][k, j], 0.004, color)
         for k, marker in enumerate(self.markers):
             canvas.disc(marker, 0.025, palette[k % len(palette)])
         nose = self._position + 0.05 * np.array([np.cos(self._heading), np.sin(self._heading)])
