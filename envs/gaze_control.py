@@ -64,6 +64,11 @@ SKELETON_TEMPLATE = np.array(
 SKELETON_EDGES = ((0, 1), (1, 2), (2, 3), (3, 4), (1, 5), (5, 6), (6, 7), (1, 8), (8, 9), (9, 10), (1, 11))
 SKELETON_EDGES += ((11, 12), (12, 13), (0, 14), (0, 15), (14, 16), (15, 17))
 COMPONENT_NAMES = ("vis", "aud", "mov")
+# Reward constants (ENVIRONMENTS.md 3), shared by the pure reward function and the env's defaults.
+FACE_REWARD = 2.0  # the 2 of 2 - exp(-t_p)
+SPEAKER_REWARD = 2.0
+UNSEEN_SPEAKER_PENALTY = -0.5
+MOVEMENT_WEIGHT = 16.0
 MOVEMENT_PENALTIES = ("displacement", "action")
 
 
@@ -72,9 +77,10 @@ def gaze_reward_components(
     steps_since_seen: np.ndarray,
     speaking: np.ndarray,
     movement: float,
-    movement_weight: float = 16.0,
-    unseen_speaker_penalty: float = -0.5,
-    speaker_reward: float = 2.0,
+    movement_weight: float = MOVEMENT_WEIGHT,
+    unseen_speaker_penalty: float = UNSEEN_SPEAKER_PENALTY,
+    speaker_reward: float = SPEAKER_REWARD,
+    face_reward: float = FACE_REWARD,
 ) -> dict[str, float]:
     """The three raw gaze reward components of one frame.
 
@@ -85,7 +91,7 @@ def gaze_reward_components(
     :return: ``{"vis": sum over faces in view of 2 - exp(-t), "aud": 0 if nobody speaks, -0.5 if no speaker is
         in view, else 2 * speakers in view, "mov": -16 * movement}``.
     """
-    vis = float(np.sum(2.0 - np.exp(-steps_since_seen[face_in_view])))
+    vis = float(np.sum(face_reward - np.exp(-steps_since_seen[face_in_view])))
     speakers_in_view = int(np.count_nonzero(speaking & face_in_view))
     aud = unseen_speaker_penalty if np.any(speaking) else 0.0
     if speakers_in_view:
@@ -108,6 +114,7 @@ class _GazeControlBase(gym.Env):
         face_x_range: tuple[float, float] = (0.1, 1.9),
         face_y_range: tuple[float, float] = (0.55, 0.8),
         body_scale_range: tuple[float, float] = (0.8, 1.2),
+        skeleton_template: np.ndarray | None = None,
         jitter_std: tuple[float, float] = (0.01, 0.003),
         walk_probability: float = 0.02,
         walk_speed: float = 0.02,
@@ -116,8 +123,11 @@ class _GazeControlBase(gym.Env):
         speak_stop_probability: float = 0.10,
         landmark_grid: tuple[int, int] = (7, 7),
         audio_grid: tuple[int, int] = (14, 8),
-        movement_weight: float = 16.0,
+        movement_weight: float = MOVEMENT_WEIGHT,
         movement_penalty: str = "displacement",
+        face_reward: float = FACE_REWARD,
+        speaker_reward: float = SPEAKER_REWARD,
+        unseen_speaker_penalty: float = UNSEEN_SPEAKER_PENALTY,
         start_head: tuple[float, float] | None = None,
         render_mode: str | None = None,
     ):
@@ -145,6 +155,12 @@ class _GazeControlBase(gym.Env):
                 )
         if not 0 < body_scale_range[0] <= body_scale_range[1]:
             raise ValueError(f"body_scale_range must satisfy 0 < low <= high, got {body_scale_range}.")
+        template = SKELETON_TEMPLATE if skeleton_template is None else np.array(skeleton_template, dtype=np.float64)
+        if template.shape != SKELETON_TEMPLATE.shape or not np.all(np.isfinite(template)):
+            raise ValueError(
+                f"skeleton_template must be finite (x, y) offsets of the {len(LANDMARK_NAMES)} landmarks "
+                f"{LANDMARK_NAMES}, shape {SKELETON_TEMPLATE.shape}; got shape {template.shape}."
+            )
         if not (jitter_std[0] >= 0 and jitter_std[1] >= 0):
             raise ValueError(f"jitter_std must be two numbers >= 0, got {jitter_std}.")
         if int(walk_steps_range[0]) != walk_steps_range[0] or not 1 <= walk_steps_range[0] <= walk_steps_range[1]:
@@ -177,6 +193,7 @@ class _GazeControlBase(gym.Env):
         self.face_low = np.array([face_x_range[0], face_y_range[0]], dtype=np.float64)
         self.face_high = np.array([face_x_range[1], face_y_range[1]], dtype=np.float64)
         self.body_scale_range = (float(body_scale_range[0]), float(body_scale_range[1]))
+        self.skeleton_template = template
         self.jitter_std = np.array(jitter_std, dtype=np.float64)
         self.walk_probability = float(walk_probability)
         self.walk_speed = float(walk_speed)
@@ -187,6 +204,9 @@ class _GazeControlBase(gym.Env):
         self.audio_grid = (int(audio_grid[0]), int(audio_grid[1]))
         self.movement_weight = float(movement_weight)
         self.movement_penalty = movement_penalty
+        self.face_reward = float(face_reward)
+        self.speaker_reward = float(speaker_reward)
+        self.unseen_speaker_penalty = float(unseen_speaker_penalty)
         self.render_mode = render_mode
         # The head (FOV centre) is clipped so that the whole FOV stays in the scene.
         self.head_low = self.fov_size / 2
@@ -266,7 +286,7 @@ class _GazeControlBase(gym.Env):
 
     def landmarks(self) -> np.ndarray:
         """All body landmarks in scene coordinates, shape (N, 18, 2)."""
-        return self._faces[:, None, :] + self._scales[:, None, None] * SKELETON_TEMPLATE
+        return self._faces[:, None, :] + self._scales[:, None, None] * self.skeleton_template
 
     def faces_in_view(self) -> np.ndarray:
         """Bool per person: whether the face point lies in the current FOV."""
@@ -303,7 +323,14 @@ class _GazeControlBase(gym.Env):
         self._move_people()
         in_view = self.faces_in_view()
         components = gaze_reward_components(
-            in_view, self._step_count - self._last_seen[:], self._speaking, movement, self.movement_weight
+            in_view,
+            self._step_count - self._last_seen,
+            self._speaking,
+            movement,
+            self.movement_weight,
+            self.unseen_speaker_penalty,
+            self.speaker_reward,
+            self.face_reward,
         )
         self._last_seen[in_view] = self._step_count
         info = {"reward_components": components}
@@ -401,12 +428,32 @@ _DOCSTRING_COMMON = """
 
     **Episode end**: never terminates; ``gym.make`` truncates after 1000 steps.
 
-    All constants are constructor keywords: ``scene_size``, ``fov_size``, ``pan_step``, ``tilt_step``,
-    ``n_people_range``, ``face_x_range``, ``face_y_range``, ``body_scale_range``, ``jitter_std``,
-    ``walk_probability``, ``walk_speed``, ``walk_steps_range``, ``speak_start_probability``,
-    ``speak_stop_probability``, ``landmark_grid``, ``audio_grid``, ``movement_weight``, ``movement_penalty``,
-    ``start_head`` (default the scene centre) and ``render_mode`` (``None`` or ``"rgb_array"``).
-    Hand-built scenes: :meth:`place_people`; pure reward: :func:`gaze_reward_components`.
+    Hand-built scenes: :meth:`place_people`; the pure reward: :func:`gaze_reward_components`.
+
+    :param scene_size: (width, height) of the scene.
+    :param fov_size: (width, height) of the field of view.
+    :param pan_step: head displacement along x at ``|a_pan| = 1``.
+    :param tilt_step: head displacement along y at ``|a_tilt| = 1``.
+    :param n_people_range: interval of the number of people per episode (integers, at least 1).
+    :param face_x_range: interval of the face x positions (people stay in it).
+    :param face_y_range: interval of the face y positions (people stay in it).
+    :param body_scale_range: interval of the skeleton scales.
+    :param skeleton_template: landmark offsets from the face, shape (18, 2) (default ``SKELETON_TEMPLATE``).
+    :param jitter_std: standard deviations (x, y) of the per-step jitter.
+    :param walk_probability: probability per step that a standing person starts walking.
+    :param walk_speed: walking speed (scene units per step).
+    :param walk_steps_range: interval of the number of steps of a walk.
+    :param speak_start_probability: silent -> speaking probability per step.
+    :param speak_stop_probability: speaking -> silent probability per step.
+    :param landmark_grid: cells (x, y) of each landmark map over the FOV.
+    :param audio_grid: cells (x, y) of the audio map over the scene.
+    :param movement_weight: the 16 of ``R_mov``.
+    :param movement_penalty: ``"displacement"`` (default) or ``"action"`` (the literal reading).
+    :param face_reward: the 2 of ``2 - exp(-t_p)``.
+    :param speaker_reward: ``R_aud`` per speaker in the FOV.
+    :param unseen_speaker_penalty: ``R_aud`` when people speak but none is in the FOV.
+    :param start_head: the head position at reset (default the scene centre).
+    :param render_mode: ``None`` or ``"rgb_array"``.
 """
 
 

@@ -16,6 +16,12 @@ COMPONENT_NAMES = ("goal", "collision", "social", "approach", "velocity")
 HUMAN_FEATURES = 5  # x, y, vx, vy, heading
 ROBOT_FEATURES = 7  # x, y, heading, linear velocity, angular velocity, goal x, goal y
 _MAX_PLACEMENT_TRIES = 100  # batches of candidate start layouts before giving up (see _sample_humans)
+# Reward constants (ENVIRONMENTS.md 4), shared by the pure reward function and the env's defaults.
+ROOM_SIZE = (15.0, 10.0)
+GOAL_DISTANCE_SCALE = math.hypot(*ROOM_SIZE)  # D = 18.03 m, the room's diagonal
+COLLISION_DISTANCE = 0.6
+SOCIAL_DISTANCE = 1.2
+APPROACH_ANGLE_DEGREES = 60.0
 
 
 def social_navigation_reward_components(
@@ -24,16 +30,16 @@ def social_navigation_reward_components(
     goal: np.ndarray,
     human_positions: np.ndarray,
     human_headings: np.ndarray,
-    goal_distance_scale: float = 18.03,
-    collision_distance: float = 0.6,
-    social_distance: float = 1.2,
-    approach_angle: float = math.pi / 3,
+    goal_distance_scale: float = GOAL_DISTANCE_SCALE,
+    collision_distance: float = COLLISION_DISTANCE,
+    social_distance: float = SOCIAL_DISTANCE,
+    approach_angle: float = math.radians(APPROACH_ANGLE_DEGREES),
     clip_social: bool = False,
 ) -> dict[str, float]:
     """The five raw reward components of one state (pure: no env needed).
 
     ``theta_i`` is the angle in [0, pi] between human ``i``'s heading and the direction from human ``i`` to
-    the robot; ``theta_th`` is ``approach_angle``.
+    the robot; ``theta_th`` is ``approach_angle`` (rad).
 
     :param robot_position: shape (2,).
     :param robot_speed: the robot's linear velocity (its absolute value is used).
@@ -141,7 +147,7 @@ class SocialNavigationEnv(gym.Env):
 
     def __init__(
         self,
-        room_size: tuple[float, float] = (15.0, 10.0),
+        room_size: tuple[float, float] = ROOM_SIZE,
         time_step: float = 0.1,
         robot_radius: float = 0.3,
         robot_start: tuple[float, float] = (14.0, 5.0),
@@ -169,9 +175,9 @@ class SocialNavigationEnv(gym.Env):
         desired_speed_std: float = 0.26,
         desired_speed_range: tuple[float, float] = (0.6, 1.8),
         max_speed_factor: float = 1.3,
-        collision_distance: float = 0.6,
-        social_distance: float = 1.2,
-        approach_angle: float = 60.0,
+        collision_distance: float = COLLISION_DISTANCE,
+        social_distance: float = SOCIAL_DISTANCE,
+        approach_angle: float = APPROACH_ANGLE_DEGREES,
         goal_distance_scale: float | None = None,
         clip_social: bool = False,
         render_mode: str | None = None,

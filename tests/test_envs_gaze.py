@@ -204,6 +204,7 @@ def test_non_linear_set_task_checks_the_layer_shapes():
         ({"landmark_grid": (0, 7)}, "landmark_grid"),
         ({"movement_penalty": "norm"}, "movement_penalty"),
         ({"start_head": (0.0, 0.0)}, "start_head"),
+        ({"skeleton_template": np.zeros((17, 2))}, "skeleton_template"),
     ],
 )
 def test_bad_constructor_arguments_raise_clear_errors(kwargs, message):
