@@ -279,6 +279,32 @@ return expected over the whole task distribution, a steadier number than the 20-
   the specified min-over-humans approach and velocity terms, and we report it rather than change the
   formulas. The goal seeker cruises at 1 m/s because the velocity term grows as exp(|v|).
 
+## Hand-built states (for tests and analysis)
+
+- Racer: `RacerEnv.set_state(position, heading)`; pure `racer_reward(distances, mu, sigma)` and
+  `torus_distance(a, b)`.
+- Gaze: `place_people(faces, scales, speaking, steps_since_seen, head)` (``steps_since_seen`` as the next
+  step counts it); pure `gaze_reward_components(face_in_view, steps_since_seen, speaking, movement)`.
+- Social navigation: `place_agents(robot_position, robot_heading, human_positions, ...)` and
+  `reward_components()`; pure `social_navigation_reward_components(...)`; the forces are plain functions
+  in `envs.social_force`.
+
+## Decisions beyond the specification
+
+- Racer: a task is `{{"mu", "sigma"}}` of shape (3, 2) plus `"n_components"` (3,); unused entries are
+  ignored. The reward divides by sigma as written (no factor 2). Heading RBFs have the spacing as their
+  standard deviation.
+- Gaze: the head starts at the scene centre; faces in view at reset count as seen at step 0; the
+  speaking chain starts in its stationary distribution (1/6 speaking); walkers turn back at the sides of
+  the face band; a face is in view when its nose cell is in the 7 x 7 grid (the same test as the maps);
+  the head position in the observation is in scene units. Order within a step: move the head, move and
+  update the people, then observe and score the new frame.
+- Social navigation: humans start at rest, heading to their first goals, with goals drawn 0.5 m from the
+  walls; the repulsion ellipse of a human stretches along its desired direction (as in pysocialforce), the
+  robot's along its direction of motion; the ellipse horizon is the time step. Order within a step: the
+  humans react to the robot's current motion, then the robot moves, then the components are computed; a
+  reached robot goal is redrawn after the reward. Distances in the components are centre to centre.
+
 ## Pictures
 
 Each after 60 steps of the env's last policy above on the first meta-test task. Gaze: people as
@@ -312,10 +338,11 @@ for the humans of social navigation and wrote our own vectorised model, `envs/so
   Helbing-Molnar `PedRepulsiveForce` (V0 = 2.1, sigma = 0.3, 100 degree field of view, weight 0.5) is
   commented out of the force list, and enabling it crashes: `PedPedPotential.grad_r_ab` passes the
   `(directions, distances)` tuple of `desired_directions` where it needs the directions.
-- **Speed.** With 6 agents (5 humans and the robot) and dt = 0.1 s, its simulator alone runs at about
-  9,000-11,000 steps/s without walls and about 1,700-1,800 with the four walls (its `ObstacleForce` loops over people in
-  Python over wall points sampled every 10 cm), below the 5,000 steps/s target for the whole env; see the
-  table above. Our model does a full crowd step, walls included, at about 14,000 steps/s.
+- **Speed.** With 6 agents (5 humans and the robot) and dt = 0.1 s, its simulator alone runs at
+  8,500-11,000 steps/s without walls and 1,500-2,000 with the four walls (ranges over our runs; its
+  `ObstacleForce` loops over people in Python over wall points sampled every 10 cm), below the 5,000
+  steps/s target for the whole env; see the table above. Our model does a full crowd step, walls
+  included, at 10,000-16,000 steps/s on the same machine.
 - **The robot as an agent.** Possible only by adding it as a pedestrian and overwriting its state each
   step (its goal and desired speed then also drive a force we would have to cancel).
 - **People that keep walking.** Goals are fixed: a pedestrian within 0.5 m of its goal stops for good;
