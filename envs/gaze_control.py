@@ -233,18 +233,21 @@ class _GazeControlBase(gym.Env):
         self._observation = np.zeros(self._head_offset + 2, dtype=np.float32)
         self._head = self.start_head.copy()
         self._step_count = 0
-        self.place_people(self.scene_size / 2 * np.array([[1.0, 1.3]]))
+        self.place_people(self.scene_size / 2 * np.array([[1.0, 1.3]]))  # a placeholder scene until reset
         self._task: Any = None
         self.set_task(self.sample_tasks(1, seed=0)[0])
 
     # -- task family (subclasses) ---------------------------------------------------------------------
     def sample_tasks(self, n: int, seed: int) -> list:
+        """Draw ``n`` tasks of the family; a pure function of ``seed``."""
         raise NotImplementedError
 
     def set_task(self, task: Any) -> None:
+        """Validate and set the task for the following episodes."""
         raise NotImplementedError
 
     def get_task(self) -> Any:
+        """Return a copy of the current task."""
         raise NotImplementedError
 
     def combine(self, components: dict[str, float]) -> float:

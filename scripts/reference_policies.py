@@ -296,9 +296,9 @@ return expected over the whole task distribution, a steadier number than the 20-
   standard deviation.
 - Gaze: the head starts at the scene centre; faces in view at reset count as seen at step 0; the
   speaking chain starts in its stationary distribution (1/6 speaking); walkers turn back at the sides of
-  the face band; a face is in view when its nose cell is in the 7 x 7 grid (the same test as the maps);
-  the head position in the observation is in scene units. Order within a step: move the head, move and
-  update the people, then observe and score the new frame.
+  the face band; a face is in view when it lies strictly inside the FOV rectangle; the head position in
+  the observation is in scene units. Order within a step: move the head, move and update the people,
+  then observe and score the new frame.
 - Social navigation: humans start at rest, heading to their first goals, with goals drawn 0.5 m from the
   walls; the repulsion ellipse of a human stretches along its desired direction (as in pysocialforce), the
   robot's along its direction of motion; the ellipse horizon is the time step. Order within a step: the
