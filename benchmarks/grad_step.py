@@ -146,9 +146,11 @@ def main() -> None:
         sac_times.append(time_steps(sac_train, args.steps))
     pearl_ms, sac_ms = 1000 * statistics.median(pearl_times), 1000 * statistics.median(sac_times)
 
-    print(f"torch {th.__version__}, {th.get_num_threads()} threads, obs dim {args.obs_dim}, action dim {args.action_dim}")
-    print(f"PEARL step ({META_BATCH} tasks x {BATCH}, context {CONTEXT}, latent {LATENT}, RBF k={N_RBF}): {pearl_ms:.1f} ms")
-    print(f"SB3 SAC step ({META_BATCH * BATCH} samples):                              {sac_ms:.1f} ms")
+    threads = th.get_num_threads()
+    print(f"torch {th.__version__}, {threads} threads, obs dim {args.obs_dim}, action dim {args.action_dim}")
+    pearl_shape = f"{META_BATCH} tasks x {BATCH}, context {CONTEXT}, latent {LATENT}, RBF k={N_RBF}"
+    print(f"PEARL step ({pearl_shape}): {pearl_ms:.1f} ms")
+    print(f"SB3 SAC step ({META_BATCH * BATCH} samples): {sac_ms:.1f} ms")
     print(f"ratio PEARL / SAC: {pearl_ms / sac_ms:.2f} (target <= 1.0)")
     ours, naive = paper_gaze_replay_bytes()
     print(

@@ -180,8 +180,10 @@ def main() -> None:
             "gap_closed": float((mean - blind) / (oracle - blind)),
             "seconds": result["seconds"],
         }
-        print(f"{name:14s} return {mean:8.2f} +/- {summary[name]['std']:5.2f}   gap closed "
-              f"{summary[name]['gap_closed']:5.2f}   ({result['seconds']:.0f} s)")
+        print(
+            f"{name:14s} return {mean:8.2f} +/- {summary[name]['std']:5.2f}   gap closed "
+            f"{summary[name]['gap_closed']:5.2f}   ({result['seconds']:.0f} s)"
+        )
     with open(os.path.join(args.out, "summary.json"), "w") as file:
         json.dump(summary, file, indent=2)
     plot(summary, args.out)
