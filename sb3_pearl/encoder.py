@@ -74,7 +74,8 @@ class ContextEncoder(nn.Module):
             raise ValueError(
                 f"Context transitions have {context.shape[-1]} features, the encoder expects {self.context_dim}."
             )
-        mean, raw_variance = self.net(context).chunk(2, dim=-1)
+        # The network may run in bf16 under autocast; the Gaussian maths that follows is done in fp32.
+        mean, raw_variance = self.net(context).float().chunk(2, dim=-1)
         return mean, F.softplus(raw_variance).clamp_min(VARIANCE_FLOOR)
 
     def posterior(self, context: th.Tensor) -> tuple[th.Tensor, th.Tensor]:

@@ -179,3 +179,36 @@ def test_multiple_envs_are_an_error():
 
     with pytest.raises(ValueError, match="multiple envs"):
         PEARL("ContextPolicy", make_vec_env("SocialRL/PointRobot-v0", n_envs=2), **tiny_pearl_kwargs())
+
+
+# -- precision -------------------------------------------------------------------------------------------
+def test_bf16_training_keeps_fp32_weights_and_optimizer_state(point_env):
+    model = PEARL("RBFContextPolicy", point_env, precision="bf16", **tiny_pearl_kwargs())
+    model.learn(total_timesteps=300)
+    assert all(p.dtype == th.float32 for p in model.policy.parameters())
+    for network in (model.actor, model.critic, model.encoder):
+        for state in network.optimizer.state.values():
+            assert state["exp_avg"].dtype == th.float32
+
+
+def test_bf16_forward_passes_match_fp32_closely(point_env):
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"net_arch": [64, 64]}))
+    model.learn(total_timesteps=200)
+    context = model.replay_buffer.sample_context(np.arange(4), 20)
+    batch = model.replay_buffer.sample(np.arange(4), 32)
+    outputs = {}
+    for precision in ("fp32", "bf16"):
+        model.precision = precision
+        with th.no_grad(), model._autocast():
+            mean, variance = model.encoder.posterior(context)
+            q_values = model.critic(batch.observations, batch.actions, mean.unsqueeze(1))
+            _, log_prob = model.actor.action_log_prob(batch.observations, mean.unsqueeze(1), deterministic=True)
+        assert mean.dtype == variance.dtype == log_prob.dtype == q_values[0].dtype == th.float32
+        outputs[precision] = (mean, variance, q_values[0], log_prob)
+    for fp32_value, bf16_value in zip(outputs["fp32"], outputs["bf16"], strict=True):
+        th.testing.assert_close(bf16_value, fp32_value, rtol=5e-2, atol=5e-2)
+
+
+def test_unknown_precision_is_an_error(point_env):
+    with pytest.raises(ValueError, match="allowed: fp32, bf16"):
+        PEARL("ContextPolicy", point_env, precision="fp16", **tiny_pearl_kwargs())

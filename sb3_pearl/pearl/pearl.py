@@ -28,6 +28,7 @@ from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
 POSTERIOR_ESTIMATES = ("mean", "product")
+PRECISIONS = ("fp32", "bf16")
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -71,6 +72,10 @@ class PEARL(OffPolicyAlgorithm):
     :param target_entropy: target entropy of the learned coefficient (``"auto"``: -dim(A)).
     :param reward_scale: factor on rewards in the critic targets (the context sees raw rewards).
     :param use_next_obs_in_context: include s' in context transitions.
+    :param precision: ``"fp32"`` or ``"bf16"``: the networks' forward passes in the gradient steps run
+        under ``torch.autocast`` with bfloat16 (CPU matrix units, CUDA tensor cores); weights, optimizer
+        state, log-probabilities, the tanh correction, the KL, losses and targets stay in fp32. Acting
+        (collection, ``adapt``, ``predict``) is always fp32.
     :param policy_kwargs: policy arguments: ``latent_transform``, ``n_rbf``, ``rbf_trainable``,
         ``rbf_range``, ``net_arch``, ``encoder_net_arch``, ``activation_fn``, ``n_critics``, ...
     :param stats_window_size: episodes averaged in the rollout logs.
@@ -119,6 +124,7 @@ class PEARL(OffPolicyAlgorithm):
         target_entropy: str | float = "auto",
         reward_scale: float = 1.0,
         use_next_obs_in_context: bool = False,
+        precision: str = "fp32",
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -128,6 +134,8 @@ class PEARL(OffPolicyAlgorithm):
         _init_setup_model: bool = True,
     ):
         self._check_policy_name(policy)
+        if precision not in PRECISIONS:
+            raise ValueError(f"Unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}.")
         for name, value in (
             ("latent_dim", latent_dim),
             ("meta_batch_size", meta_batch_size),
@@ -201,6 +209,7 @@ class PEARL(OffPolicyAlgorithm):
         self.target_entropy = target_entropy
         self.reward_scale = reward_scale
         self.use_next_obs_in_context = use_next_obs_in_context
+        self.precision = precision
         self.ent_coef_optimizer: th.optim.Optimizer | None = None
         self.n_iterations = 0
         self.train_tasks: list = []
@@ -398,6 +407,10 @@ class PEARL(OffPolicyAlgorithm):
         callback.on_training_end()
         return self
 
+    def _autocast(self) -> th.autocast:
+        """Autocast context of the networks' forward passes: bf16 for ``precision="bf16"``, else a no-op."""
+        return th.autocast(self.device.type, dtype=th.bfloat16, enabled=self.precision == "bf16")
+
     def _entropy_coefficient(self, log_prob: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
         """The current coefficient (detached) and, when it is learned, its loss on this batch."""
         if self.ent_coef_optimizer is None:
@@ -428,12 +441,14 @@ class PEARL(OffPolicyAlgorithm):
             next_obs = self.policy.flatten_obs(batch.next_observations)
 
             # q(z | c) per task, reparameterised sample; z is [tasks, 1, latent] and broadcasts over samples.
-            mean, variance = self.encoder.posterior(context)
-            z = (mean + variance.sqrt() * th.randn_like(mean)).unsqueeze(1)
-            z_detached = z.detach()
-            kl = kl_to_standard_normal(mean, variance)
-
-            actions_pi, log_prob = self.actor.action_log_prob(obs, z_detached)
+            # Network forward passes run under autocast (bf16 precision); every module returns fp32, so
+            # the Gaussian maths, losses and targets stay in fp32 and backward runs outside autocast.
+            with self._autocast():
+                mean, variance = self.encoder.posterior(context)
+                z = (mean + variance.sqrt() * th.randn_like(mean)).unsqueeze(1)
+                z_detached = z.detach()
+                kl = kl_to_standard_normal(mean, variance)
+                actions_pi, log_prob = self.actor.action_log_prob(obs, z_detached)
             ent_coef, ent_coef_loss = self._entropy_coefficient(log_prob)
             if ent_coef_loss is not None:
                 assert self.ent_coef_optimizer is not None
@@ -442,7 +457,7 @@ class PEARL(OffPolicyAlgorithm):
                 self.ent_coef_optimizer.step()
                 totals["ent_coef_loss"] += ent_coef_loss.detach()
 
-            with th.no_grad():
+            with th.no_grad(), self._autocast():
                 next_actions, next_log_prob = self.actor.action_log_prob(next_obs, z_detached)
                 next_q = th.cat(self.critic_target(next_obs, next_actions, z_detached), dim=-1).min(
                     dim=-1, keepdim=True
@@ -452,7 +467,8 @@ class PEARL(OffPolicyAlgorithm):
 
             # The critic loss (sum of the Q networks' MSEs, as in the original code) trains the encoder
             # through z, together with the KL term summed over tasks and latent dimensions.
-            current_q = self.critic(obs, batch.actions, z)
+            with self._autocast():
+                current_q = self.critic(obs, batch.actions, z)
             critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
             encoder_critic_loss = critic_loss + self.kl_lambda * kl.sum()
             self.critic.optimizer.zero_grad()
@@ -464,7 +480,8 @@ class PEARL(OffPolicyAlgorithm):
             # Critic weights are frozen for the actor loss: their gradients would be discarded anyway.
             for parameter in critic_parameters:
                 parameter.requires_grad_(False)
-            q_pi = th.cat(self.critic(obs, actions_pi, z_detached), dim=-1).min(dim=-1)[0]
+            with self._autocast():
+                q_pi = th.cat(self.critic(obs, actions_pi, z_detached), dim=-1).min(dim=-1)[0]
             actor_loss = (ent_coef * log_prob - q_pi).mean()
             self.actor.optimizer.zero_grad()
             actor_loss.backward()

@@ -71,7 +71,8 @@ class ContextActor(nn.Module):
     def distribution_params(self, obs: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Mean and clamped log-std of the pre-tanh Gaussian."""
         features = self.trunk(with_task(obs, self.transform(z)))
-        return self.mu(features), self.log_std(features).clamp(LOG_STD_MIN, LOG_STD_MAX)
+        # The heads may run in bf16 under autocast; the Gaussian maths that follows is done in fp32.
+        return self.mu(features).float(), self.log_std(features).float().clamp(LOG_STD_MIN, LOG_STD_MAX)
 
     def action_log_prob(self, obs: th.Tensor, z: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor]:
         """Actions in [-1, 1] and their log-probabilities (shape without the action axis)."""
@@ -103,7 +104,7 @@ class ContextCritic(nn.Module):
     def forward(self, obs: th.Tensor, actions: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, ...]:
         obs_actions = th.cat([obs, actions], dim=-1)
         return tuple(
-            q_network(with_task(obs_actions, transform(z)))
+            q_network(with_task(obs_actions, transform(z))).float()
             for transform, q_network in zip(self.transforms, self.q_networks, strict=True)
         )
 
@@ -130,7 +131,8 @@ class ContextPolicy(BasePolicy):
     :param rbf_range: interval of the initial RBF centres.
     :param n_critics: number of Q networks (clipped double Q with 2).
     :param optimizer_class: optimizer of all networks.
-    :param optimizer_kwargs: its extra keyword arguments.
+    :param optimizer_kwargs: its extra keyword arguments (for Adam, ``fused=True`` unless given: one
+        kernel per step instead of one per parameter tensor).
     """
 
     def __init__(
@@ -195,9 +197,12 @@ class ContextPolicy(BasePolicy):
         self.critic_target.requires_grad_(False)
         self.critic_target.train(False)
         learning_rate = lr_schedule(1)
+        optimizer_kwargs = dict(self.optimizer_kwargs)
+        if self.optimizer_class is th.optim.Adam:
+            optimizer_kwargs.setdefault("fused", True)
         for network in (self.encoder, self.actor, self.critic):
             trainable = [p for p in network.parameters() if p.requires_grad]
-            network.optimizer = self.optimizer_class(trainable, lr=learning_rate, **self.optimizer_kwargs)
+            network.optimizer = self.optimizer_class(trainable, lr=learning_rate, **optimizer_kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
