@@ -1,9 +1,10 @@
 """Time a PEARL gradient step against SB3 SAC's on the same number of samples, and size the replay memory.
 
 PEARL step: meta-batch 16 tasks x 256 transitions, context 100 per task, latent 5, RBF k = 9, 3 x 300 actor
-and critics, 3 x 200 encoder. SAC step: 4096 transitions, the same 3 x 300 networks. Both run in this
-process on random data, alternating, and the median of ``--repeats`` timings of ``--steps`` steps each is
-reported.
+and critics, 3 x 200 encoder, in fp32 and in bf16 (autocast). SB3 SAC step: 4096 transitions, the same
+3 x 300 networks, fp32. All run in this process on random data, interleaved, and the median of
+``--repeats`` timings of ``--steps`` steps each is reported, with the achieved GFLOP/s (matmul FLOPs of
+the step over its time) against a plain matmul of the networks' dominant shape in each precision.
 
     python benchmarks/grad_step.py [--steps 20] [--repeats 5] [--obs-dim 32] [--action-dim 2] [--threads N]
 """
@@ -11,6 +12,7 @@ reported.
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import time
 
@@ -53,7 +55,7 @@ class RandomTaskEnv(gym.Env):
         return np.zeros(self.observation_space.shape, np.float32), 0.0, False, False, {}
 
 
-def build_pearl(env: gym.Env, steps_per_task: int) -> PEARL:
+def build_pearl(env: gym.Env, steps_per_task: int, precision: str) -> PEARL:
     model = PEARL(
         "RBFContextPolicy",
         env,
@@ -65,6 +67,7 @@ def build_pearl(env: gym.Env, steps_per_task: int) -> PEARL:
         buffer_size=steps_per_task + 10,
         policy_kwargs={"net_arch": NET_ARCH, "n_rbf": N_RBF},
         device="cpu",
+        precision=precision,
         seed=0,
     )
     model.set_logger(configure(None, []))
@@ -106,6 +109,43 @@ def time_steps(train, steps: int) -> float:
     return (time.perf_counter() - start) / steps
 
 
+def mlp_macs(widths: list[int]) -> int:
+    """Multiply-accumulates per sample of an MLP with the given layer widths (input first)."""
+    return sum(a * b for a, b in itertools.pairwise(widths))
+
+
+def step_flops(obs_dim: int, action_dim: int, pearl: bool) -> float:
+    """Floating-point operations of one gradient step (matmuls only; backward = 2 x forward).
+
+    Passes: actor on s with gradients (3x), actor on s' without (1x), two target critics (1x each), two
+    critics with gradients (3x each) and two critics for the actor loss: 2x each when their weight
+    gradients are skipped (PEARL), 3x when they are computed and discarded (SB3's SAC). PEARL adds the
+    encoder over the context (3x) and its latent features in the first layers.
+    """
+    n = META_BATCH * BATCH
+    latent_features = LATENT * N_RBF if pearl else 0
+    actor = mlp_macs([obs_dim + latent_features, *NET_ARCH, 2 * action_dim])
+    critic = mlp_macs([obs_dim + action_dim + latent_features, *NET_ARCH, 1])
+    actor_loss_critic_passes = 2 if pearl else 3
+    macs = n * (4 * actor + 2 * critic + 2 * 3 * critic + 2 * actor_loss_critic_passes * critic)
+    if pearl:
+        context_dim = obs_dim + action_dim + 1
+        macs += 3 * META_BATCH * CONTEXT * mlp_macs([context_dim, 200, 200, 200, 2 * LATENT])
+    return 2.0 * macs
+
+
+def matmul_gflops(dtype: th.dtype, repeats: int = 20) -> float:
+    """GFLOP/s of a plain [4096, 300] x [300, 300] matmul, the networks' dominant shape."""
+    a = th.randn(META_BATCH * BATCH, NET_ARCH[0], dtype=dtype)
+    b = th.randn(NET_ARCH[0], NET_ARCH[1], dtype=dtype)
+    a @ b
+    start = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    seconds = (time.perf_counter() - start) / repeats
+    return 2 * a.shape[0] * a.shape[1] * b.shape[1] / seconds / 1e9
+
+
 def paper_gaze_replay_bytes() -> tuple[int, int]:
     """Replay memory of a paper-scale gaze run (100 tasks, 1.6 M transitions, 996-dim observations).
 
@@ -134,24 +174,40 @@ def main() -> None:
         th.set_num_threads(args.threads)
 
     env = RandomTaskEnv(args.obs_dim, args.action_dim)
-    pearl = build_pearl(env, steps_per_task=1000)
+    pearl_fp32 = build_pearl(env, steps_per_task=1000, precision="fp32")
+    pearl_bf16 = build_pearl(env, steps_per_task=1000, precision="bf16")
     sac = build_sac(env, n_transitions=20_000)
-    pearl_train = lambda n: pearl.train(n, BATCH)  # noqa: E731
-    sac_train = lambda n: sac.train(n, META_BATCH * BATCH)  # noqa: E731
-    time_steps(pearl_train, 3)  # warm-up
-    time_steps(sac_train, 3)
-    pearl_times, sac_times = [], []
-    for _ in range(args.repeats):
-        pearl_times.append(time_steps(pearl_train, args.steps))
-        sac_times.append(time_steps(sac_train, args.steps))
-    pearl_ms, sac_ms = 1000 * statistics.median(pearl_times), 1000 * statistics.median(sac_times)
+    runs = {
+        "SB3 SAC fp32": lambda n: sac.train(n, META_BATCH * BATCH),
+        "PEARL fp32": lambda n: pearl_fp32.train(n, BATCH),
+        "PEARL bf16": lambda n: pearl_bf16.train(n, BATCH),
+    }
+    for train in runs.values():  # warm-up
+        time_steps(train, 3)
+    timings: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(args.repeats):  # interleaved, so that load changes hit every run alike
+        for name, train in runs.items():
+            timings[name].append(time_steps(train, args.steps))
+    ms = {name: 1000 * statistics.median(values) for name, values in timings.items()}
+    peak = {"fp32": matmul_gflops(th.float32), "bf16": matmul_gflops(th.bfloat16)}
 
     threads = th.get_num_threads()
     print(f"torch {th.__version__}, {threads} threads, obs dim {args.obs_dim}, action dim {args.action_dim}")
-    pearl_shape = f"{META_BATCH} tasks x {BATCH}, context {CONTEXT}, latent {LATENT}, RBF k={N_RBF}"
-    print(f"PEARL step ({pearl_shape}): {pearl_ms:.1f} ms")
-    print(f"SB3 SAC step ({META_BATCH * BATCH} samples): {sac_ms:.1f} ms")
-    print(f"ratio PEARL / SAC: {pearl_ms / sac_ms:.2f} (target <= 1.0)")
+    print(
+        f"PEARL: {META_BATCH} tasks x {BATCH}, context {CONTEXT}, latent {LATENT}, RBF k={N_RBF}; "
+        f"SAC: {META_BATCH * BATCH} samples"
+    )
+    print(f"plain [4096, 300] x [300, 300] matmul: fp32 {peak['fp32']:.0f} GFLOP/s, bf16 {peak['bf16']:.0f} GFLOP/s")
+    for name, value in ms.items():
+        precision = name.split()[-1]
+        gflops = step_flops(args.obs_dim, args.action_dim, pearl=name.startswith("PEARL")) / (value / 1000) / 1e9
+        print(
+            f"{name:13s} {value:7.1f} ms/step  {gflops:5.0f} GFLOP/s "
+            f"({100 * gflops / peak[precision]:.0f}% of the {precision} matmul)"
+        )
+    sac_ms = ms["SB3 SAC fp32"]
+    print(f"ratio PEARL fp32 / SAC fp32: {ms['PEARL fp32'] / sac_ms:.2f} (target <= 0.85)")
+    print(f"ratio PEARL bf16 / SAC fp32: {ms['PEARL bf16'] / sac_ms:.2f} (target <= 0.4)")
     ours, naive = paper_gaze_replay_bytes()
     print(
         f"replay memory, paper-scale gaze (1.6 M transitions x 996 dims): {ours / 1e9:.2f} GB "
