@@ -8,6 +8,7 @@ transform runs once per task and its output is broadcast over the task's samples
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from typing import Any
 
@@ -26,19 +27,46 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 DEFAULT_NET_ARCH = (300, 300, 300)
 
 
-def mlp(in_features: int, net_arch: list[int], out_features: int, activation_fn: type[nn.Module]) -> nn.Sequential:
-    """A plain MLP: hidden layers with ``activation_fn``, linear output."""
-    layers: list[nn.Module] = []
-    for width in net_arch:
-        layers += [nn.Linear(in_features, width), activation_fn()]
-        in_features = width
-    layers.append(nn.Linear(in_features, out_features))
-    return nn.Sequential(*layers)
+class TaskConditionedMLP(nn.Module):
+    """An MLP on ``concat(x, z~)`` whose first layer handles the task part once per task.
 
+    Mathematically the first layer is ``Linear(input_dim + task_dim, width)`` on the concatenation (and it
+    is stored as one), but it is evaluated as ``W_x x + W_z z~ + b`` with ``W_z z~`` computed on the
+    un-broadcast ``z~`` (one row per task) and added by broadcasting: z~ is constant over a task's
+    samples, so the per-sample matmul over its columns would repeat the same work for every sample.
 
-def with_task(inputs: th.Tensor, z_tilde: th.Tensor) -> th.Tensor:
-    """Concatenate per-sample ``inputs [..., n]`` with the (broadcast) transformed task ``z_tilde``."""
-    return th.cat([inputs, z_tilde.expand(*inputs.shape[:-1], z_tilde.shape[-1])], dim=-1)
+    :param input_dim: per-sample features (observation, or observation and action).
+    :param task_dim: features of the transformed task z~.
+    :param net_arch: hidden widths (the last hidden activation is kept when ``output_dim`` is None).
+    :param output_dim: width of a final linear layer, or None to return the last hidden features.
+    :param activation_fn: hidden activation.
+    """
+
+    def __init__(
+        self,
+        input_dim: int,
+        task_dim: int,
+        net_arch: list[int],
+        output_dim: int | None,
+        activation_fn: type[nn.Module],
+    ):
+        super().__init__()
+        self.input_dim = input_dim
+        self.first = nn.Linear(input_dim + task_dim, net_arch[0])
+        layers: list[nn.Module] = [activation_fn()]
+        for in_width, out_width in itertools.pairwise(net_arch):
+            layers += [nn.Linear(in_width, out_width), activation_fn()]
+        if output_dim is not None:
+            layers.append(nn.Linear(net_arch[-1], output_dim))
+        self.rest = nn.Sequential(*layers)
+
+    def forward(self, x: th.Tensor, z_tilde: th.Tensor) -> th.Tensor:
+        """``x [..., input_dim]`` with ``z_tilde [..., task_dim]`` broadcastable to its leading dimensions."""
+        weight = self.first.weight
+        hidden = F.linear(x, weight[:, : self.input_dim], self.first.bias) + F.linear(
+            z_tilde, weight[:, self.input_dim :]
+        )
+        return self.rest(hidden)
 
 
 def squashed_gaussian(mean: th.Tensor, log_std: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
@@ -62,15 +90,14 @@ class ContextActor(nn.Module):
     ):
         super().__init__()
         self.transform = transform
-        self.trunk = mlp(obs_dim + transform.out_dim, net_arch[:-1], net_arch[-1], activation_fn)
-        self.trunk.append(activation_fn())
+        self.trunk = TaskConditionedMLP(obs_dim, transform.out_dim, net_arch, None, activation_fn)
         self.mu = nn.Linear(net_arch[-1], action_dim)
         self.log_std = nn.Linear(net_arch[-1], action_dim)
         self.optimizer: th.optim.Optimizer
 
     def distribution_params(self, obs: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Mean and clamped log-std of the pre-tanh Gaussian."""
-        features = self.trunk(with_task(obs, self.transform(z)))
+        features = self.trunk(obs, self.transform(z))
         # The heads may run in bf16 under autocast; the Gaussian maths that follows is done in fp32.
         return self.mu(features).float(), self.log_std(features).float().clamp(LOG_STD_MIN, LOG_STD_MAX)
 
@@ -97,14 +124,15 @@ class ContextCritic(nn.Module):
         super().__init__()
         self.transforms = nn.ModuleList(copy.deepcopy(transform) for _ in range(n_critics))
         self.q_networks = nn.ModuleList(
-            mlp(obs_dim + action_dim + transform.out_dim, net_arch, 1, activation_fn) for _ in range(n_critics)
+            TaskConditionedMLP(obs_dim + action_dim, transform.out_dim, net_arch, 1, activation_fn)
+            for _ in range(n_critics)
         )
         self.optimizer: th.optim.Optimizer
 
     def forward(self, obs: th.Tensor, actions: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, ...]:
         obs_actions = th.cat([obs, actions], dim=-1)
         return tuple(
-            q_network(with_task(obs_actions, transform(z))).float()
+            q_network(obs_actions, transform(z)).float()
             for transform, q_network in zip(self.transforms, self.q_networks, strict=True)
         )
 
