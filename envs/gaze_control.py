@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.rendering import Canvas
+from envs.weight_tasks import ConvexWeightTasks
 
 # The OpenPose/COCO body landmarks, in COCO order, and a skeleton template: offsets (x, y) from the face
 # point in scene units for a body of scale 1. The person faces the camera, so their right is the image left.
@@ -460,7 +461,7 @@ _DOCSTRING_COMMON = """
 """
 
 
-class GazeControlEnv(_GazeControlBase):
+class GazeControlEnv(ConvexWeightTasks, _GazeControlBase):
     __doc__ = (
         """Gaze control with linear tasks: ``R = w_vis R_vis + w_aud R_aud + w_mov R_mov``.
 
@@ -470,27 +471,7 @@ class GazeControlEnv(_GazeControlBase):
         + _DOCSTRING_COMMON
     )
 
-    def sample_tasks(self, n: int, seed: int) -> list[np.ndarray]:
-        """Draw ``n`` weight vectors uniformly on the simplex; a pure function of ``seed``."""
-        if n < 0:
-            raise ValueError(f"n must be >= 0, got {n}.")
-        return list(np.random.default_rng(seed).dirichlet(np.ones(len(COMPONENT_NAMES)), size=n))
-
-    def set_task(self, task: np.ndarray) -> None:
-        """Set the component weights for the following episodes."""
-        try:
-            weights = np.asarray(task, dtype=np.float64)
-        except (TypeError, ValueError):
-            weights = np.full(0, np.nan)
-        if weights.shape != (len(COMPONENT_NAMES),) or not np.all(np.isfinite(weights)):
-            raise ValueError(
-                f"A linear gaze task is a finite weight vector of shape (3,) for {COMPONENT_NAMES}, got {task!r}."
-            )
-        self._task = weights.copy()
-
-    def get_task(self) -> np.ndarray:
-        """Return a copy of the weights."""
-        return self._task.copy()
+    task_components = COMPONENT_NAMES
 
     def combine(self, components: dict[str, float]) -> float:
         weights = self._task

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from envs.rendering import Canvas
 from envs.social_force import SocialForceModel
+from envs.weight_tasks import ConvexWeightTasks
 
 COMPONENT_NAMES = ("goal", "collision", "social", "approach", "velocity")
 HUMAN_FEATURES = 5  # x, y, vx, vy, heading
@@ -72,7 +73,7 @@ def social_navigation_reward_components(
     }
 
 
-class SocialNavigationEnv(gym.Env):
+class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
     """A unicycle robot in a 15 m x 10 m room that must reach goals while five humans walk around it.
 
     The humans follow the social force model (Helbing & Molnar; :mod:`envs.social_force`) toward random
@@ -306,27 +307,7 @@ class SocialNavigationEnv(gym.Env):
         self.set_task(self.sample_tasks(1, seed=0)[0])
 
     # -- task protocol -------------------------------------------------------------------------------
-    def sample_tasks(self, n: int, seed: int) -> list[np.ndarray]:
-        """Draw ``n`` component weightings uniformly on the simplex; a pure function of ``seed``."""
-        if n < 0:
-            raise ValueError(f"n must be >= 0, got {n}.")
-        return list(np.random.default_rng(seed).dirichlet(np.ones(len(COMPONENT_NAMES)), size=n))
-
-    def set_task(self, task: np.ndarray) -> None:
-        """Set the component weights for the following episodes (they persist across ``reset``)."""
-        try:
-            weights = np.asarray(task, dtype=np.float64)
-        except (TypeError, ValueError):
-            weights = np.full(0, np.nan)
-        if weights.shape != (len(COMPONENT_NAMES),) or not np.all(np.isfinite(weights)):
-            raise ValueError(
-                f"A social navigation task is a finite weight vector of shape (5,) for {COMPONENT_NAMES}, got {task!r}."
-            )
-        self._task = weights.copy()
-
-    def get_task(self) -> np.ndarray:
-        """Return a copy of the weights."""
-        return self._task.copy()
+    task_components = COMPONENT_NAMES
 
     # -- scene ----------------------------------------------------------------------------------------
     def place_agents(

@@ -1,0 +1,39 @@
+"""Task protocol shared by the envs whose tasks are convex weights over named reward components."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class ConvexWeightTasks:
+    """Mixin: a task is a weight vector over ``task_components``, drawn uniformly on the simplex.
+
+    Subclasses set ``task_components`` (the component names, in weight order) and combine the weights
+    stored in ``self._task`` with their reward components.
+    """
+
+    task_components: tuple[str, ...]
+    _task: np.ndarray
+
+    def sample_tasks(self, n: int, seed: int) -> list[np.ndarray]:
+        """Draw ``n`` weight vectors uniformly on the simplex (Dirichlet(1, ..., 1)); a pure function of ``seed``."""
+        if n < 0:
+            raise ValueError(f"n must be >= 0, got {n}.")
+        return list(np.random.default_rng(seed).dirichlet(np.ones(len(self.task_components)), size=n))
+
+    def set_task(self, task: np.ndarray) -> None:
+        """Set the component weights for the following episodes (they persist across ``reset``)."""
+        try:
+            weights = np.asarray(task, dtype=np.float64)
+        except (TypeError, ValueError):
+            weights = np.full(0, np.nan)
+        if weights.shape != (len(self.task_components),) or not np.all(np.isfinite(weights)):
+            raise ValueError(
+                f"A {type(self).__name__} task is a finite weight vector of shape ({len(self.task_components)},) "
+                f"for {self.task_components}, got {task!r}."
+            )
+        self._task = weights.copy()
+
+    def get_task(self) -> np.ndarray:
+        """Return a copy of the weights."""
+        return self._task.copy()
