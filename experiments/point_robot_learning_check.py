@@ -1,11 +1,13 @@
 """Learning check on the point robot: does PEARL close the gap between a task-blind SAC and the oracle?
 
-Three references on the 20 meta-test tasks, all in the paper's protocol (PEARL: 200 exploration steps
-with z from the prior, then one episode with the posterior-mean z; the others: one episode):
+Returns on the 20 meta-test tasks, in the paper's protocol (PEARL: 200 exploration steps with z from the
+prior, then one episode with the adapted z; the others: one episode), the same start states for all:
 
 - oracle: moves straight to the true goal (the best possible return);
 - task-blind SAC: one SB3 SAC trained over all training tasks (a random one per episode) without z;
-- RBF-PEARL and vanilla PEARL, meta-trained with the small CPU configuration below.
+- RBF-PEARL and vanilla PEARL, meta-trained with the small CPU configuration below, each adapted with
+  the PEARL posterior mean (``posterior="product"``, the check) and with the paper's mean of the
+  per-transition means (``posterior="mean"``, reported alongside).
 
 The score of a method is ``(return - blind) / (oracle - blind)``, the fraction of the gap it closes.
 Runs go two at a time in separate processes (one torch thread each). Writes ``summary.json``, one
@@ -36,14 +38,17 @@ PEARL_CONFIG = dict(
     n_prior_steps=100,
     n_posterior_steps=0,
     n_extra_posterior_steps=100,
-    gradient_steps=200,
-    meta_batch_size=10,
-    batch_size=128,
-    context_batch_size=64,
+    gradient_steps=500,
+    meta_batch_size=8,
+    batch_size=64,
+    context_batch_size=32,
     kl_lambda=0.1,
+    reward_scale=5.0,
+    use_next_obs_in_context=True,
     learning_rate=3e-4,
 )
-PEARL_NETS = {"net_arch": [128, 128, 128], "encoder_net_arch": [128, 128, 128]}
+PEARL_NETS = {"net_arch": [64, 64, 64], "encoder_net_arch": [64, 64, 64]}
+POSTERIORS = ("product", "mean")
 VARIANTS = {
     "rbf_pearl": ("RBFContextPolicy", {}),
     "vanilla_pearl": ("ContextPolicy", {}),
@@ -119,12 +124,18 @@ def run_pearl(name: str, total_timesteps: int, seed: int, out: str) -> dict:
     policy, policy_kwargs = VARIANTS[name]
     model = PEARL(policy, gym.make(ENV_ID), policy_kwargs={**PEARL_NETS, **policy_kwargs}, seed=seed, **PEARL_CONFIG)
     callback = MetaEvalCallback(
-        gym.make(ENV_ID), eval_freq=10, log_path=os.path.join(out, name), seed=EVAL_SEED, verbose=0
+        gym.make(ENV_ID), eval_freq=10, log_path=os.path.join(out, name), posterior="product", seed=EVAL_SEED
     )
     model.learn(total_timesteps, callback=callback)
-    returns, _ = evaluate_meta(model, gym.make(ENV_ID), model.test_tasks, n_explore_steps=200, seed=EVAL_SEED)
+    seconds = time.time() - start
     model.save(os.path.join(out, name, "model.zip"))
-    return {"returns": returns[:, 0].tolist(), "seconds": time.time() - start}
+    results = {}
+    for posterior in POSTERIORS:
+        returns, _ = evaluate_meta(
+            model, gym.make(ENV_ID), model.test_tasks, n_explore_steps=200, posterior=posterior, seed=EVAL_SEED
+        )
+        results[posterior] = {"returns": returns[:, 0].tolist(), "seconds": seconds}
+    return results
 
 
 def plot(summary: dict, out: str) -> None:
@@ -135,7 +146,10 @@ def plot(summary: dict, out: str) -> None:
 
     figure, axis = plt.subplots(figsize=(6, 4))
     for name in VARIANTS:
-        data = np.load(os.path.join(out, name, "evaluations.npz"))
+        path = os.path.join(out, name, "evaluations.npz")
+        if not os.path.exists(path):  # a run shorter than one evaluation period
+            continue
+        data = np.load(path)
         axis.plot(data["timesteps"], data["results"].mean(axis=1), marker="o", label=name)
     for name, style in (("oracle", "--"), ("blind_sac", ":")):
         axis.axhline(summary[name]["mean"], linestyle=style, color="grey", label=name)
@@ -150,8 +164,8 @@ def plot(summary: dict, out: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results/point_robot_learning_check")
-    parser.add_argument("--pearl-timesteps", type=int, default=40_000)
-    parser.add_argument("--sac-timesteps", type=int, default=20_000)
+    parser.add_argument("--pearl-timesteps", type=int, default=100_000)
+    parser.add_argument("--sac-timesteps", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
@@ -167,7 +181,14 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=2) as pool:
         futures = {name: pool.submit(run_pearl, name, args.pearl_timesteps, args.seed, args.out) for name in VARIANTS}
         futures["blind_sac"] = pool.submit(run_blind_sac, train_tasks, test_tasks, args.sac_timesteps, args.seed)
-        results = {name: future.result() for name, future in futures.items()}
+        results = {}
+        for name, future in futures.items():
+            result = future.result()
+            if name in VARIANTS:  # one entry per posterior estimate; the check uses "product"
+                results[name] = result["product"]
+                results[f"{name} (paper's mean z)"] = result["mean"]
+            else:
+                results[name] = result
     results["oracle"] = {"returns": oracle_returns(test_tasks).tolist(), "seconds": 0.0}
 
     oracle, blind = np.mean(results["oracle"]["returns"]), np.mean(results["blind_sac"]["returns"])
@@ -181,7 +202,7 @@ def main() -> None:
             "seconds": result["seconds"],
         }
         print(
-            f"{name:14s} return {mean:8.2f} +/- {summary[name]['std']:5.2f}   gap closed "
+            f"{name:32s} return {mean:8.2f} +/- {summary[name]['std']:5.2f}   gap closed "
             f"{summary[name]['gap_closed']:5.2f}   ({result['seconds']:.0f} s)"
         )
     with open(os.path.join(args.out, "summary.json"), "w") as file:
