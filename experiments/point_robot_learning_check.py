@@ -42,7 +42,7 @@ PEARL_CONFIG = dict(
     meta_batch_size=8,
     batch_size=64,
     context_batch_size=32,
-    kl_lambda=0.1,
+    kl_lambda=0.01,
     reward_scale=5.0,
     use_next_obs_in_context=True,
     learning_rate=3e-4,
@@ -164,7 +164,7 @@ def plot(summary: dict, out: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="results/point_robot_learning_check")
-    parser.add_argument("--pearl-timesteps", type=int, default=100_000)
+    parser.add_argument("--pearl-timesteps", type=int, default=90_000)
     parser.add_argument("--sac-timesteps", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

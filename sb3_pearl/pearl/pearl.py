@@ -292,9 +292,11 @@ class PEARL(OffPolicyAlgorithm):
         self.encoder = self.policy.encoder
 
     # -- data collection --------------------------------------------------------------------------------
-    def _posterior_sample(self, task_index: int) -> th.Tensor:
-        """z ~ q(z | c) with c drawn from the task's encoder buffer (the prior if that is empty)."""
-        if self.replay_buffer.encoder_count[task_index] == 0:
+    @th.no_grad()
+    def _draw_z(self, task_index: int, use_posterior: bool) -> th.Tensor:
+        """z for the next collected episode: from the prior, or z ~ q(z | c) with c drawn from the task's
+        encoder buffer (from the prior while that is empty)."""
+        if not use_posterior or self.replay_buffer.encoder_count[task_index] == 0:
             return th.randn(self.latent_dim, device=self.device)
         context = self.replay_buffer.sample_context(np.array([task_index]), self.context_batch_size)
         mean, variance = self.encoder.posterior(context)
@@ -308,8 +310,7 @@ class PEARL(OffPolicyAlgorithm):
         self.env.env_method("set_task", self.train_tasks[task_index])
         obs = self.env.reset()
         self.policy.set_training_mode(False)
-        with th.no_grad():
-            self.policy.set_z(self._posterior_sample(task_index) if use_posterior else th.randn(self.latent_dim))
+        self.policy.set_z(self._draw_z(task_index, use_posterior))
         for step in range(n_steps):
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.device)
@@ -336,9 +337,7 @@ class PEARL(OffPolicyAlgorithm):
             obs = new_obs
             if done:
                 self._episode_num += 1
-                with th.no_grad():
-                    z = self._posterior_sample(task_index) if use_posterior else th.randn(self.latent_dim)
-                    self.policy.set_z(z)
+                self.policy.set_z(self._draw_z(task_index, use_posterior))
         self._last_obs = obs
         return True
 
