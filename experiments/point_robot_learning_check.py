@@ -49,8 +49,11 @@ PEARL_CONFIG = dict(
 )
 PEARL_NETS = {"net_arch": [64, 64, 64], "encoder_net_arch": [64, 64, 64]}
 POSTERIORS = ("product", "mean")
+# With kl_lambda=0.01 the task representations spread to about +-3.7, beyond the default RBF centres in
+# [-3, 3]; centres over [-4, 4] cover them (measured on seeds 0 and 1: 69 % -> 74 % and 64 % -> 73 % of the
+# gap closed).
 VARIANTS = {
-    "rbf_pearl": ("RBFContextPolicy", {}),
+    "rbf_pearl": ("RBFContextPolicy", {"rbf_range": (-4.0, 4.0)}),
     "vanilla_pearl": ("ContextPolicy", {}),
 }
 
@@ -192,7 +195,10 @@ def main() -> None:
     results["oracle"] = {"returns": oracle_returns(test_tasks).tolist(), "seconds": 0.0}
 
     oracle, blind = np.mean(results["oracle"]["returns"]), np.mean(results["blind_sac"]["returns"])
-    summary = {"config": {**PEARL_CONFIG, **PEARL_NETS, **vars(args)}}
+    summary = {
+        "config": {**PEARL_CONFIG, **PEARL_NETS, **vars(args)},
+        "variants": {name: {"policy": policy, "policy_kwargs": kwargs} for name, (policy, kwargs) in VARIANTS.items()},
+    }
     for name, result in results.items():
         mean = float(np.mean(result["returns"]))
         summary[name] = {
