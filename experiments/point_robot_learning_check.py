@@ -58,23 +58,28 @@ VARIANTS = {
 }
 
 
-def oracle_returns(tasks: list[np.ndarray]) -> np.ndarray:
-    """Returns of the policy that moves straight to each task's goal (one episode per task)."""
+def episode_returns(act, tasks: list) -> np.ndarray:
+    """One episode per task from the evaluation start states with ``act(obs, task) -> action``."""
     import envs  # noqa: F401
 
     env = gym.make(ENV_ID)
     returns = []
-    for index, goal in enumerate(tasks):
-        env.unwrapped.set_task(goal)
+    for index, task in enumerate(tasks):
+        env.unwrapped.set_task(task)
         obs, _ = env.reset(seed=EVAL_SEED + index)
         total, done = 0.0, False
         while not done:
-            action = np.clip((goal - obs) / env.unwrapped.max_step, -1, 1)
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, _ = env.step(act(obs, task))
             total += reward
             done = terminated or truncated
         returns.append(total)
     return np.array(returns)
+
+
+def oracle_returns(tasks: list[np.ndarray]) -> np.ndarray:
+    """Returns of the policy that moves straight to each task's goal (one episode per task)."""
+    max_step = gym.make(ENV_ID).unwrapped.max_step
+    return episode_returns(lambda obs, goal: np.clip((goal - obs) / max_step, -1, 1), tasks)
 
 
 class RandomTrainTask(gym.Wrapper):
@@ -101,19 +106,8 @@ def run_blind_sac(train_tasks: list, test_tasks: list, total_timesteps: int, see
     env = RandomTrainTask(gym.make(ENV_ID), train_tasks, seed)
     model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [128, 128]}, seed=seed, verbose=0)
     model.learn(total_timesteps)
-    eval_env = gym.make(ENV_ID)
-    returns = []
-    for index, task in enumerate(test_tasks):
-        eval_env.unwrapped.set_task(task)
-        obs, _ = eval_env.reset(seed=EVAL_SEED + index)
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = eval_env.step(action)
-            total += reward
-            done = terminated or truncated
-        returns.append(total)
-    return {"returns": returns, "seconds": time.time() - start}
+    returns = episode_returns(lambda obs, _task: model.predict(obs, deterministic=True)[0], test_tasks)
+    return {"returns": returns.tolist(), "seconds": time.time() - start}
 
 
 def run_pearl(name: str, total_timesteps: int, seed: int, out: str) -> dict:
