@@ -73,7 +73,7 @@ class PEARL(OffPolicyAlgorithm):
     :param reward_scale: factor on rewards in the critic targets (the context sees raw rewards).
     :param use_next_obs_in_context: include s' in context transitions.
     :param precision: ``"fp32"`` or ``"bf16"``: the networks' forward passes in the gradient steps run
-        under ``torch.autocast`` with bfloat16 (CPU matrix units, CUDA tensor cores); weights, optimizer
+        under ``torch.autocast`` with bfloat16 (AVX-512 BF16 or AMX on CPUs, tensor cores on CUDA); weights, optimizer
         state, log-probabilities, the tanh correction, the KL, losses and targets stay in fp32. Acting
         (collection, ``adapt``, ``predict``) is always fp32.
     :param policy_kwargs: policy arguments: ``latent_transform``, ``n_rbf``, ``rbf_trainable``,
