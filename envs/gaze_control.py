@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.rendering import Canvas
+from envs.rendering import Canvas, check_render_mode
 from envs.weight_tasks import ConvexWeightTasks
 
 # The OpenPose/COCO body landmarks, in COCO order, and a skeleton template: offsets (x, y) from the face
@@ -182,10 +182,7 @@ class _GazeControlBase(gym.Env):
             raise ValueError(f"movement_penalty must be one of {MOVEMENT_PENALTIES}, got {movement_penalty!r}.")
         if not movement_weight >= 0:
             raise ValueError(f"movement_weight must be >= 0, got {movement_weight}.")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
 
         self.scene_size = np.array([width, height])
         self.fov_size = np.array(fov_size, dtype=np.float64)

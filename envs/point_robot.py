@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.rendering import Canvas
+from envs.rendering import Canvas, check_render_mode
 
 
 class PointRobotEnv(gym.Env):
@@ -47,10 +47,7 @@ class PointRobotEnv(gym.Env):
         for name, value in (("max_step", max_step), ("start_range", start_range), ("goal_range", goal_range)):
             if not value > 0:
                 raise ValueError(f"{name} must be > 0, got {value}.")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.max_step = float(max_step)
         self.start_range = float(start_range)
         self.goal_range = float(goal_range)

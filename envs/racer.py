@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.rendering import Canvas
+from envs.rendering import Canvas, check_render_mode
 
 MARKERS = ((0.25, 0.75), (0.75, 0.75), (0.5, 0.25))
 MAX_TORUS_DISTANCE = float(np.sqrt(0.5))  # half the unit square's diagonal: the farthest two points can be
@@ -116,10 +116,7 @@ class RacerEnv(gym.Env):
             raise ValueError(f"mu_range must be (low, high) with 0 <= low <= high, got {mu_range}.")
         if not 0 < sigma_range[0] <= sigma_range[1]:
             raise ValueError(f"sigma_range must be (low, high) with 0 < low <= high, got {sigma_range}.")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.speed = float(speed)
         self.turn_rate = float(turn_rate)
         self.markers = markers

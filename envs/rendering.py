@@ -7,6 +7,12 @@ import numpy as np
 Color = tuple[int, int, int]
 
 
+def check_render_mode(render_mode: str | None, allowed: list[str]) -> None:
+    """Raise a ValueError unless ``render_mode`` is None or one of the env's ``allowed`` modes."""
+    if render_mode not in (None, *allowed):
+        raise ValueError(f"render_mode must be None or one of {allowed}, got {render_mode!r}.")
+
+
 class Canvas:
     """An RGB image addressed in world coordinates (y pointing up).
 

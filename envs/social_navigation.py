@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.rendering import Canvas
+from envs.rendering import Canvas, check_render_mode
 from envs.social_force import SocialForceModel
 from envs.weight_tasks import ConvexWeightTasks
 
@@ -245,10 +245,7 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
             raise ValueError(f"goal_distance_scale must be > 0 or None (the room diagonal), got {goal_distance_scale}.")
         if interaction_horizon is not None and not interaction_horizon >= 0:
             raise ValueError(f"interaction_horizon must be >= 0 or None (time_step), got {interaction_horizon}.")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}."
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
 
         self.room_size = np.array([width, height])
         self.time_step = float(time_step)
