@@ -601,12 +601,3 @@ class PEARL(OffPolicyAlgorithm):
             )
         buffer.device = self.device
         self.replay_buffer = buffer
-
-    @classmethod
-    def load(cls, path, env: GymEnv | None = None, **kwargs) -> PEARL:  # type: ignore[override]
-        """Load a saved model; with ``env``, its spaces must match the model's and it needs the task protocol."""
-        model = super().load(path, env=env, **kwargs)
-        assert isinstance(model, PEARL)
-        if model.env is not None:
-            check_task_protocol(model.env)
-        return model
