@@ -172,7 +172,8 @@ class MultiTaskReplayBuffer:
     def sample_slots(self, tasks: np.ndarray, batch_size: int) -> np.ndarray:
         """Uniform slot indices ``[tasks, batch_size]`` among each task's stored transitions."""
         tasks = np.asarray(tasks, dtype=np.int64)
-        self._check_tasks(tasks, self.sizes(), "an RL batch")
+        # ``filled`` (not ``sizes()``, a pass over the whole ring) is enough: every write stores a transition.
+        self._check_tasks(tasks, self.filled, "an RL batch")
         high = np.broadcast_to(self.filled[tasks, None], (len(tasks), batch_size))
         slots = np.random.randint(0, high)
         # Slots that only hold a final next observation start no transition: redraw them (rejection
