@@ -122,6 +122,26 @@ class MetaEvalCallback(IterationCallback):
             self.save()
         return True
 
+    def continue_from(self, path: str, max_timesteps: int) -> int:
+        """Take over the evaluations of an earlier ``evaluations.npz`` up to ``max_timesteps`` steps.
+
+        A resumed run calls this so that its ``evaluations.npz`` continues the interrupted run's; the
+        evaluations after its checkpoint are dropped, because the resumed run does them again.
+
+        :return: the number of evaluations taken over.
+        """
+        if not os.path.isfile(path):
+            return 0
+        with np.load(path) as data:
+            kept = data["timesteps"] <= max_timesteps
+            self.evaluations_timesteps = [int(step) for step in data["timesteps"][kept]]
+            self.evaluations_iterations = [int(iteration) for iteration in data["iterations"][kept]]
+            self.evaluations_task_returns = list(data["task_returns"][kept])
+            self.evaluations_task_lengths = list(
+                data["ep_lengths"][kept].reshape(data["task_returns"][kept].shape).astype(np.int64)
+            )
+        return len(self.evaluations_timesteps)
+
     def save(self) -> None:
         """Write ``evaluations.npz`` with everything evaluated so far."""
         assert self.log_path is not None

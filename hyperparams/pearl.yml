@@ -1,0 +1,108 @@
+# PEARL, parameter-matched: Linear(d, k d) + ReLU on z where RBF-PEARL has its RBF layer (the paper's "PEARL").
+# Layers, each replacing the keys of the one before (policy_kwargs merged key by key):
+#   default -> default.paper (--scale paper) -> env entry -> env entry.paper (--scale paper) -> -params
+# The default (cpu) scale finishes in <= 45 min on 2 CPU cores; the paper scale uses the paper's task
+# counts, networks and step budgets (../shared/ENVIRONMENTS.md section 5). The four PEARL files
+# (rbf_pearl, rbf_pearl_fp, pearl, vanilla_pearl) differ only in policy and latent transform.
+default:
+  policy: ContextPolicy
+  policy_kwargs:
+    latent_transform: mlp
+    net_arch: [128, 128, 128]
+    encoder_net_arch: [128, 128, 128]
+  n_train_tasks: 40
+  n_test_tasks: 20
+  task_seed: 0
+  meta_batch_size: 8
+  batch_size: 128
+  context_batch_size: 64
+  kl_lambda: 0.01
+  reward_scale: 5.0
+  use_next_obs_in_context: true   # the paper's context is (s, a, r, s')
+  learning_rate: 0.0003
+  n_initial_steps: 400
+  n_tasks_per_iteration: 5
+  n_prior_steps: 200
+  n_posterior_steps: 0
+  n_extra_posterior_steps: 200
+  gradient_steps: 500
+  eval_freq: 5
+  paper:
+    policy_kwargs:
+      net_arch: [300, 300, 300]
+      encoder_net_arch: [200, 200, 200]
+    n_train_tasks: 100
+    n_test_tasks: 20
+    meta_batch_size: 16
+    batch_size: 256
+    context_batch_size: 100
+    kl_lambda: 0.1
+    n_initial_steps: 2000
+    n_prior_steps: 400
+    n_extra_posterior_steps: 600
+    gradient_steps: 2000
+    eval_freq: 10
+
+# PEARL's sanity task (not in the paper); the cpu entry is the learning check's configuration.
+SocialRL/PointRobot-v0:
+  n_timesteps: 90000
+  latent_dim: 5
+  policy_kwargs:
+    net_arch: [64, 64, 64]
+    encoder_net_arch: [64, 64, 64]
+  n_initial_steps: 200
+  n_prior_steps: 100
+  n_extra_posterior_steps: 100
+  batch_size: 64
+  context_batch_size: 32
+  eval_freq: 10
+  paper:
+    n_timesteps: 300000
+    n_initial_steps: 200
+    n_prior_steps: 100
+    n_extra_posterior_steps: 100
+    gradient_steps: 1000
+    eval_freq: 25
+
+SocialRL/Racer-v0:
+  n_timesteps: 200000
+  latent_dim: 3
+  paper:
+    n_timesteps: 1100000
+    eval_freq: 5
+
+SocialRL/GazeControl-v0:
+  n_timesteps: 150000
+  latent_dim: 3
+  n_initial_steps: 1000
+  n_prior_steps: 400
+  n_extra_posterior_steps: 600
+  eval_freq: 3
+  paper:
+    n_timesteps: 1600000
+
+SocialRL/GazeControlNonLinear-v0:
+  n_timesteps: 150000
+  latent_dim: 3
+  n_initial_steps: 1000
+  n_prior_steps: 400
+  n_extra_posterior_steps: 600
+  eval_freq: 3
+  paper:
+    n_timesteps: 1800000
+
+SocialRL/SocialNavigation-v0:
+  n_timesteps: 250000
+  latent_dim: 5
+  policy_kwargs:
+    n_rbf: 5
+  n_initial_steps: 500
+  n_prior_steps: 250
+  n_extra_posterior_steps: 250
+  eval_freq: 3
+  paper:
+    n_timesteps: 6000000
+    n_initial_steps: 2000
+    n_prior_steps: 400
+    n_extra_posterior_steps: 600
+    eval_freq: 25

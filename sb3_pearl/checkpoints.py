@@ -1,0 +1,120 @@
+"""Checkpoints of a PEARL run that a killed run resumes from: model, replay buffer and random states.
+
+A checkpoint is taken at the end of an iteration (after its evaluation), where no episode is in flight:
+every collection round resets the env. It holds the model zip (networks, optimizers, counters such as
+``num_timesteps``, ``n_iterations`` and ``_n_updates``), the replay buffer and the states of every random
+generator that training draws from (Python, NumPy's global generator, torch, the training env's
+``np_random``). Restoring the generators after ``learn()``'s own setup makes a resumed run take the same
+steps as an uninterrupted one. Writes go to a temporary folder that replaces the previous checkpoint
+only when complete, so a kill during the write leaves the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import pickle
+import random
+import shutil
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_pearl.callbacks import IterationCallback
+
+if TYPE_CHECKING:
+    from sb3_pearl.pearl.pearl import PEARL
+
+CHECKPOINT_DIR = "checkpoint"
+MODEL_FILE = "model.zip"
+BUFFER_FILE = "replay_buffer.pkl"
+RNG_FILE = "rng_states.pkl"
+
+
+def capture_rng_states(env: VecEnv | None) -> dict[str, Any]:
+    """The states of Python's, NumPy's and torch's global generators and of each sub-env's ``np_random``."""
+    states: dict[str, Any] = {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": th.get_rng_state(),
+        "cuda": th.cuda.get_rng_state_all() if th.cuda.is_available() else None,
+        "envs": None,
+    }
+    if env is not None:
+        states["envs"] = [generator.bit_generator.state for generator in env.get_attr("np_random")]
+    return states
+
+
+def restore_rng_states(states: dict[str, Any], env: VecEnv | None) -> None:
+    """Put back the generator states of :func:`capture_rng_states`."""
+    random.setstate(states["python"])
+    np.random.set_state(states["numpy"])
+    th.set_rng_state(states["torch"])
+    if states["cuda"] is not None and th.cuda.is_available():
+        th.cuda.set_rng_state_all(states["cuda"])
+    if env is not None and states["envs"] is not None:
+        for index, state in enumerate(states["envs"]):
+            generator = env.get_attr("np_random", indices=[index])[0]
+            generator.bit_generator.state = state
+
+
+def save_checkpoint(model: PEARL, folder: str | pathlib.Path) -> None:
+    """Write model, replay buffer and random states to ``folder``, replacing an older checkpoint whole."""
+    folder = pathlib.Path(folder)
+    partial = folder.with_name(folder.name + ".partial")
+    previous = folder.with_name(folder.name + ".previous")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    model.save(partial / MODEL_FILE)
+    model.save_replay_buffer(partial / BUFFER_FILE)
+    with (partial / RNG_FILE).open("wb") as file:
+        pickle.dump(capture_rng_states(model.get_env()), file)
+    if folder.exists():
+        shutil.rmtree(previous, ignore_errors=True)
+        folder.rename(previous)
+    partial.rename(folder)
+    shutil.rmtree(previous, ignore_errors=True)
+
+
+def find_checkpoint(folder: str | pathlib.Path) -> pathlib.Path | None:
+    """The complete checkpoint in ``folder`` (or the previous one, if a replacement was interrupted)."""
+    folder = pathlib.Path(folder)
+    for candidate in (folder, folder.with_name(folder.name + ".previous")):
+        if all((candidate / name).is_file() for name in (MODEL_FILE, BUFFER_FILE, RNG_FILE)):
+            return candidate
+    return None
+
+
+def load_rng_states(folder: str | pathlib.Path) -> dict[str, Any]:
+    """The random states stored in a checkpoint folder."""
+    with (pathlib.Path(folder) / RNG_FILE).open("rb") as file:
+        return pickle.load(file)
+
+
+class CheckpointCallback(IterationCallback):
+    """Checkpoint every ``save_freq`` iterations; on a resumed run, restore the random states first.
+
+    :param folder: the checkpoint folder (replaced whole at every checkpoint).
+    :param save_freq: iterations between checkpoints (0: never).
+    :param rng_states: random states to restore when training starts (from the checkpoint resumed).
+    """
+
+    def __init__(self, folder: str | pathlib.Path, save_freq: int, rng_states: dict[str, Any] | None = None):
+        super().__init__()
+        if save_freq < 0:
+            raise ValueError(f"save_freq must be >= 0 (iterations; 0 disables checkpoints), got {save_freq}.")
+        self.folder = pathlib.Path(folder)
+        self.save_freq = save_freq
+        self.rng_states = rng_states
+
+    def _on_training_start(self) -> None:
+        # learn() has reset the env and seeded nothing after this point, so the restored states hold.
+        if self.rng_states is not None:
+            restore_rng_states(self.rng_states, self.model.get_env())
+            self.rng_states = None
+
+    def _on_iteration_end(self) -> bool:
+        if self.save_freq > 0 and self.model.n_iterations % self.save_freq == 0:
+            save_checkpoint(self.model, self.folder)
+        return True

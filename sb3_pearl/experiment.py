@@ -1,0 +1,412 @@
+"""train.py's engine: resolve a run's configuration, create its folder, train, evaluate, checkpoint, resume.
+
+A run folder ``LOGDIR/<algo>/<env slug>_<n>/`` (the env id with ``/`` replaced by ``-``; ``n`` counts up
+from 1) holds ``config.yml`` (everything needed to run it again, read back with ``yaml.safe_load``),
+``evaluations.npz``, ``progress.csv``, TensorBoard events, the final ``model.zip`` and, while a PEARL run
+is in progress, ``checkpoint/``. The functions here are what ``train.py`` and ``sweep.py`` call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import pathlib
+import platform
+import shutil
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import stable_baselines3
+import torch as th
+import yaml
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+import envs  # noqa: F401  (registers SocialRL/*-v0)
+import sb3_pearl
+from sb3_pearl.callbacks import MetaEvalCallback
+from sb3_pearl.checkpoints import (
+    BUFFER_FILE,
+    CHECKPOINT_DIR,
+    MODEL_FILE,
+    CheckpointCallback,
+    find_checkpoint,
+    load_rng_states,
+)
+from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plain, read_hyperparams_file, resolve_entry
+from sb3_pearl.pearl import PEARL, ContextPolicy
+from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
+from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
+from sb3_pearl.sac_baselines import TASK_SET_DEFAULTS, train_sac_baseline
+
+PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
+SAC_ALGORITHMS = ("sac200", "sac")
+ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS)
+HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
+CONFIG_FILE = "config.yml"
+EVALUATIONS_FILE = "evaluations.npz"
+EVAL_SEED = 0
+# Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
+SET_BY_TRAIN_PY = {
+    "env": "the env comes from --env",
+    "seed": "use --seed",
+    "device": "use --device",
+    "verbose": "train.py logs to stdout, progress.csv and TensorBoard",
+    "tensorboard_log": "TensorBoard events go into the run folder",
+    "_init_setup_model": "internal",
+}
+# Policy arguments that the algorithm sets.
+SET_BY_ALGORITHM = ("self", "observation_space", "action_space", "lr_schedule", "latent_dim", "context_dim")
+CLASS_VALUED_POLICY_KWARGS = {"activation_fn": th.nn, "optimizer_class": th.optim}
+
+
+@dataclasses.dataclass
+class RunConfig:
+    """Everything a run needs, as plain values (what ``config.yml`` stores under these names).
+
+    :param algo: one of :data:`ALGORITHMS`.
+    :param env_id: a registered gymnasium id whose env has the task protocol.
+    :param seed: the run's seed.
+    :param scale: ``"cpu"`` or ``"paper"``, the hyperparameter scale the values were resolved at.
+    :param n_timesteps: PEARL: meta-training environment steps; SAC baselines: steps per test task.
+    :param eval_freq: PEARL: iterations between meta-tests; ``sac``: steps between evaluations.
+    :param save_freq: PEARL: iterations between checkpoints (0: none).
+    :param hyperparams: the algorithm's constructor arguments, ``policy`` and ``policy_kwargs`` included.
+    :param env_kwargs: keyword arguments of ``gym.make``.
+    :param n_explore_steps: meta-test exploration steps with z from the prior.
+    :param eval_posterior: ``"mean"`` (the paper's) or ``"product"``, see :meth:`sb3_pearl.PEARL.adapt`.
+    :param device: torch device.
+    """
+
+    algo: str
+    env_id: str
+    seed: int
+    scale: str
+    n_timesteps: int
+    eval_freq: int
+    save_freq: int
+    hyperparams: dict[str, Any]
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    n_explore_steps: int = 200
+    eval_posterior: str = "mean"
+    device: str = "auto"
+
+    def make_env(self) -> gym.Env:
+        """A fresh instance of the run's env."""
+        return gym.make(self.env_id, **self.env_kwargs)
+
+
+# -- resolving a configuration --------------------------------------------------------------------------
+def check_algo(algo: str) -> None:
+    """Raise a :class:`ConfigError` unless ``algo`` is one of :data:`ALGORITHMS`."""
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"Unknown algorithm {algo!r}; allowed: {', '.join(ALGORITHMS)}.")
+
+
+def check_env_id(env_id: str) -> None:
+    """Raise a :class:`ConfigError` unless ``env_id`` is a registered gymnasium id."""
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as error:
+        ours = ", ".join(sorted(key for key in gym.registry if key.startswith("SocialRL/")))
+        raise ConfigError(
+            f"Unknown env id {env_id!r} ({error}); this package registers: {ours} (or register your own "
+            "env with the task protocol)."
+        ) from error
+
+
+def constructor_defaults(algo: str) -> dict[str, Any]:
+    """The constructor arguments a hyperparameter file may set for ``algo``, with their defaults."""
+    cls = PEARL if algo in PEARL_ALGORITHMS else SAC
+    parameters = inspect.signature(cls.__init__).parameters
+    defaults = {
+        name: parameter.default
+        for name, parameter in parameters.items()
+        if name not in ("self", "policy", *SET_BY_TRAIN_PY) and parameter.default is not inspect.Parameter.empty
+    }
+    if algo in SAC_ALGORITHMS:
+        defaults.update(TASK_SET_DEFAULTS)
+    return defaults
+
+
+def policy_class(algo: str, policy: Any) -> type:
+    """The policy class a ``policy`` name stands for, with a clear error for unknown names."""
+    aliases = PEARL.policy_aliases if algo in PEARL_ALGORITHMS else SAC.policy_aliases
+    if policy not in aliases:
+        raise ConfigError(f"Unknown policy {policy!r} for {algo}; allowed: {', '.join(aliases)}.")
+    cls = aliases[policy]
+    # RBFContextPolicy only changes ContextPolicy's default transform; its arguments are ContextPolicy's.
+    return ContextPolicy if algo in PEARL_ALGORITHMS else cls
+
+
+def check_policy_kwargs(algo: str, policy: Any, policy_kwargs: Any) -> None:
+    """Raise a :class:`ConfigError` for ``policy_kwargs`` that are not a mapping of the policy's arguments."""
+    if not isinstance(policy_kwargs, dict):
+        raise ConfigError(f"policy_kwargs must be a mapping, got {policy_kwargs!r}.")
+    cls = policy_class(algo, policy)
+    allowed = [name for name in inspect.signature(cls.__init__).parameters if name not in SET_BY_ALGORITHM]
+    check_keys(policy_kwargs, allowed, f"policy_kwargs of {policy}")
+    for key, module in CLASS_VALUED_POLICY_KWARGS.items():
+        if key in policy_kwargs:
+            resolve_class(module, policy_kwargs[key], key)
+
+
+def resolve_class(module: Any, name: Any, key: str) -> type:
+    """``torch.nn.<name>`` or ``torch.optim.<name>`` for a class named in YAML."""
+    value = getattr(module, str(name), None)
+    if not isinstance(value, type):
+        raise ConfigError(f"{key} must name a class of {module.__name__} (e.g. ReLU, Adam), got {name!r}.")
+    return value
+
+
+def resolve_config(
+    algo: str,
+    env_id: str,
+    seed: int = 0,
+    scale: str = "cpu",
+    overrides: dict[str, Any] | None = None,
+    conf_file: str | pathlib.Path | None = None,
+    n_timesteps: int | None = None,
+    eval_freq: int | None = None,
+    save_freq: int | None = None,
+    n_explore_steps: int = 200,
+    eval_posterior: str = "mean",
+    device: str = "auto",
+) -> RunConfig:
+    """A run's configuration from ``hyperparams/<algo>.yml`` (or ``conf_file``), the scale and overrides.
+
+    :raises ConfigError: for an unknown algorithm, env id, scale, key, policy or policy argument.
+    """
+    check_algo(algo)
+    check_env_id(env_id)
+    if eval_posterior not in POSTERIOR_ESTIMATES:
+        raise ConfigError(f"Unknown posterior {eval_posterior!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+    path = pathlib.Path(conf_file) if conf_file is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+    hyperparams = resolve_entry(read_hyperparams_file(path), env_id, scale, source=str(path))
+    hyperparams = merge(hyperparams, overrides or {})
+    for key, reason in SET_BY_TRAIN_PY.items():
+        if key in hyperparams:
+            raise ConfigError(f"{key!r} cannot be set in hyperparameters ({reason}).")
+    defaults = constructor_defaults(algo)
+    check_keys(hyperparams, [*RUN_KEYS, *defaults], f"the hyperparameters of {algo} for {env_id}")
+    run_values = {key: hyperparams.pop(key) for key in RUN_KEYS if key in hyperparams}
+    if n_timesteps is not None:
+        run_values["n_timesteps"] = n_timesteps
+    if eval_freq is not None:
+        run_values["eval_freq"] = eval_freq
+    for key in ("n_timesteps", "policy"):
+        if key not in run_values:
+            raise ConfigError(f"{path} sets no {key!r} for {env_id} (neither in its entry nor in 'default').")
+    positive_int("n_timesteps", run_values["n_timesteps"])
+    default_eval_freq = 1 if algo in PEARL_ALGORITHMS else max(1, int(run_values["n_timesteps"]) // 20)
+    run_values.setdefault("eval_freq", default_eval_freq)
+    positive_int("eval_freq", run_values["eval_freq"])
+    policy_kwargs = run_values.get("policy_kwargs") or {}
+    check_policy_kwargs(algo, run_values["policy"], policy_kwargs)
+    env_kwargs = run_values.get("env_kwargs") or {}
+    if not isinstance(env_kwargs, dict):
+        raise ConfigError(f"env_kwargs must be a mapping, got {env_kwargs!r}.")
+    # config.yml records every constructor argument, the defaults included.
+    hyperparams = {**defaults, **hyperparams, "policy": run_values["policy"], "policy_kwargs": policy_kwargs}
+    save_freq = run_values["eval_freq"] if save_freq is None else save_freq
+    if int(save_freq) != save_freq or save_freq < 0:
+        raise ConfigError(f"save_freq must be an integer >= 0 (0: no checkpoints), got {save_freq!r}.")
+    return RunConfig(
+        algo=algo,
+        env_id=env_id,
+        seed=int(seed),
+        scale=scale,
+        n_timesteps=int(run_values["n_timesteps"]),
+        eval_freq=int(run_values["eval_freq"]),
+        save_freq=int(save_freq),
+        hyperparams=plain(hyperparams),
+        env_kwargs=plain(env_kwargs),
+        n_explore_steps=int(n_explore_steps),
+        eval_posterior=eval_posterior,
+        device=device,
+    )
+
+
+def positive_int(name: str, value: Any) -> None:
+    """Raise a :class:`ConfigError` unless ``value`` is an integer >= 1."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value or value < 1:
+        raise ConfigError(f"{name} must be an integer >= 1, got {value!r}.")
+
+
+def constructor_kwargs(config: RunConfig) -> dict[str, Any]:
+    """The constructor arguments of the run's algorithm, with YAML values turned into Python ones."""
+    kwargs = dict(config.hyperparams)
+    policy_kwargs = dict(kwargs.pop("policy_kwargs"))
+    for key, module in CLASS_VALUED_POLICY_KWARGS.items():
+        if key in policy_kwargs:
+            policy_kwargs[key] = resolve_class(module, policy_kwargs[key], key)
+    if "rbf_range" in policy_kwargs:
+        policy_kwargs["rbf_range"] = tuple(policy_kwargs["rbf_range"])
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    kwargs["policy_kwargs"] = policy_kwargs
+    return kwargs
+
+
+# -- run folders --------------------------------------------------------------------------------------
+def env_slug(env_id: str) -> str:
+    """The env id as one folder name."""
+    return env_id.replace("/", "-")
+
+
+def new_run_dir(log_folder: str | pathlib.Path, algo: str, env_id: str) -> pathlib.Path:
+    """A new folder ``log_folder/algo/<env slug>_<n>`` with the next free ``n`` (from 1)."""
+    parent = pathlib.Path(log_folder) / algo
+    parent.mkdir(parents=True, exist_ok=True)
+    prefix = f"{env_slug(env_id)}_"
+    taken = [int(path.name[len(prefix) :]) for path in parent.glob(f"{prefix}*") if path.name[len(prefix) :].isdigit()]
+    number = max(taken, default=0) + 1
+    while True:
+        run_dir = parent / f"{prefix}{number}"
+        try:
+            run_dir.mkdir()  # atomic: parallel sweep runs never share a folder
+            return run_dir
+        except FileExistsError:
+            number += 1
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of what the results depend on."""
+    return {
+        "sb3_pearl": sb3_pearl.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": th.__version__,
+        "gymnasium": gym.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def write_config(run_dir: pathlib.Path, config: RunConfig, command: Sequence[str]) -> None:
+    """``config.yml``: the resolved configuration, the command line and the package versions."""
+    content = {**dataclasses.asdict(config), "command": list(command), "versions": package_versions()}
+    # The plots read these two under "eval".
+    content["eval"] = {"n_explore_steps": config.n_explore_steps, "posterior": config.eval_posterior}
+    with (run_dir / CONFIG_FILE).open("w") as file:
+        yaml.safe_dump(plain(content), file, sort_keys=False)
+
+
+def read_config(run_dir: str | pathlib.Path) -> RunConfig:
+    """The :class:`RunConfig` stored in a run folder's ``config.yml``."""
+    path = pathlib.Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise ConfigError(f"{run_dir} is not a run folder: it has no {CONFIG_FILE}.")
+    with path.open() as file:
+        content = yaml.safe_load(file)
+    fields = {field.name for field in dataclasses.fields(RunConfig)}
+    return RunConfig(**{key: value for key, value in content.items() if key in fields})
+
+
+# -- training -----------------------------------------------------------------------------------------
+def train(
+    config: RunConfig,
+    run_dir: pathlib.Path,
+    progress: bool = False,
+    verbose: int = 1,
+    callbacks: list[BaseCallback] | None = None,
+    resume: bool = False,
+) -> pathlib.Path:
+    """Train (or, with ``resume``, continue) the run in ``run_dir``; returns ``run_dir``."""
+    if config.algo in PEARL_ALGORITHMS:
+        train_pearl(config, run_dir, progress, verbose, callbacks or [], resume)
+    else:
+        train_sac_baseline(
+            config.algo,
+            config.make_env,
+            constructor_kwargs(config),
+            n_timesteps=config.n_timesteps,
+            eval_freq=config.eval_freq,
+            seed=config.seed,
+            run_dir=run_dir,
+            device=config.device,
+            progress=progress,
+            verbose=verbose,
+            callbacks=callbacks,
+        )
+    return run_dir
+
+
+def train_pearl(
+    config: RunConfig,
+    run_dir: pathlib.Path,
+    progress: bool,
+    verbose: int,
+    callbacks: list[BaseCallback],
+    resume: bool,
+) -> PEARL:
+    """Meta-train a PEARL variant with meta-tests every ``eval_freq`` and checkpoints every ``save_freq``."""
+    env = config.make_env()
+    checkpoint = find_checkpoint(run_dir / CHECKPOINT_DIR) if resume else None
+    rng_states = None
+    if checkpoint is not None:
+        model = PEARL.load(checkpoint / MODEL_FILE, env=env, device=config.device)
+        model.load_replay_buffer(checkpoint / BUFFER_FILE)
+        rng_states = load_rng_states(checkpoint)
+    else:
+        # A fresh start (or a resume before the first checkpoint) leaves nothing of an earlier attempt.
+        for stale in (PROGRESS_FILE, EVALUATIONS_FILE):
+            (run_dir / stale).unlink(missing_ok=True)
+        model = PEARL(env=env, seed=config.seed, device=config.device, verbose=verbose, **constructor_kwargs(config))
+    model.set_logger(make_run_logger(run_dir, verbose=verbose))
+    evaluation = MetaEvalCallback(
+        config.make_env(),
+        eval_freq=config.eval_freq,
+        n_explore_steps=config.n_explore_steps,
+        log_path=str(run_dir),
+        posterior=config.eval_posterior,
+        seed=EVAL_SEED,
+        verbose=verbose,
+    )
+    if checkpoint is not None:
+        evaluation.continue_from(str(run_dir / EVALUATIONS_FILE), model.num_timesteps)
+        truncate_progress(run_dir / PROGRESS_FILE, model.num_timesteps)
+    saver = CheckpointCallback(run_dir / CHECKPOINT_DIR, config.save_freq, rng_states)
+    remaining = config.n_timesteps - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=CallbackList([evaluation, saver, *callbacks]),
+            progress_bar=progress,
+            reset_num_timesteps=checkpoint is None,
+        )
+    model.save(run_dir / MODEL_FILE)
+    shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
+    return model
+
+
+def run(
+    config: RunConfig,
+    log_folder: str | pathlib.Path,
+    command: Sequence[str] = (),
+    progress: bool = False,
+    verbose: int = 1,
+    callbacks: list[BaseCallback] | None = None,
+) -> pathlib.Path:
+    """Create a new run folder for ``config``, write ``config.yml`` and train; returns the folder."""
+    run_dir = new_run_dir(log_folder, config.algo, config.env_id)
+    write_config(run_dir, config, command)
+    if verbose >= 1:
+        print(f"Run folder: {run_dir}")
+    return train(config, run_dir, progress=progress, verbose=verbose, callbacks=callbacks)
+
+
+def resume(
+    run_dir: str | pathlib.Path,
+    progress: bool = False,
+    verbose: int = 1,
+    callbacks: list[BaseCallback] | None = None,
+) -> pathlib.Path:
+    """Continue a killed run from its folder: the latest checkpoint (PEARL) or the unfinished tasks (SAC)."""
+    run_dir = pathlib.Path(run_dir)
+    config = read_config(run_dir)
+    final_file = MODEL_FILE if config.algo in PEARL_ALGORITHMS else EVALUATIONS_FILE
+    if (run_dir / final_file).is_file():
+        raise ConfigError(f"{run_dir} is finished (it has its final {final_file}); nothing to resume.")
+    return train(config, run_dir, progress=progress, verbose=verbose, callbacks=callbacks, resume=True)

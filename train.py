@@ -1,0 +1,103 @@
+"""Train one algorithm on one env from its YAML hyperparameters into a run folder (RL Zoo's interface).
+
+    python train.py --algo rbf_pearl --env SocialRL/Racer-v0 --seed 0
+    python train.py --algo sac200 --env SocialRL/Racer-v0 --scale paper -params gradient_steps:20
+    python train.py --resume logs/rbf_pearl/SocialRL-Racer-v0_1
+
+Hyperparameters come from ``hyperparams/<algo>.yml`` (the env's entry over ``default``, at the CPU scale
+unless ``--scale paper``), then ``-params key:value`` overrides (values read as YAML; ``a.b:value`` sets
+one key of a mapping such as ``policy_kwargs``). The run folder is ``LOGDIR/<algo>/<env slug>_<n>/``.
+Bad input exits with status 2 and a message that names the bad value and the allowed ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import torch as th
+
+from sb3_pearl.experiment import ALGORITHMS, resolve_config, resume, run
+from sb3_pearl.hyperparams import SCALES, ConfigError, parse_overrides
+from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
+from sb3_pearl.tasks import TaskProtocolError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of train.py."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algo", help=f"algorithm: {', '.join(ALGORITHMS)}")
+    parser.add_argument("--env", help="env id, e.g. SocialRL/Racer-v0")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
+    parser.add_argument("-n", "--n-timesteps", type=int, help="override n_timesteps of the hyperparameters")
+    parser.add_argument("-f", "--log-folder", default="logs", help="folder of the run folders (default logs)")
+    parser.add_argument("--scale", default="cpu", help=f"hyperparameter scale: {', '.join(SCALES)} (default cpu)")
+    parser.add_argument(
+        "--eval-freq", type=int, help="meta-test every K iterations (PEARL) or evaluate every K steps (sac)"
+    )
+    parser.add_argument(
+        "--save-freq", type=int, help="PEARL: checkpoint every K iterations (default: --eval-freq; 0: never)"
+    )
+    parser.add_argument("--n-explore-steps", type=int, default=200, help="meta-test exploration steps (200)")
+    parser.add_argument(
+        "--eval-posterior",
+        default="mean",
+        help=f"meta-test z: {', '.join(POSTERIOR_ESTIMATES)} (default mean, the paper's mean of per-transition means)",
+    )
+    parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
+    parser.add_argument("-c", "--conf-file", help="hyperparameter file instead of hyperparams/<algo>.yml")
+    parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
+    parser.add_argument("--progress", action="store_true", help="show a progress bar (tqdm and rich)")
+    parser.add_argument("--resume", metavar="RUN_DIR", help="continue a killed run from its folder")
+    parser.add_argument("--n-threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("-v", "--verbose", type=int, default=1, help="0: quiet, 1: logs (default)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse the command line, train, and return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    command = [sys.argv[0], *(sys.argv[1:] if argv is None else argv)]
+    if args.n_threads is not None:
+        if args.n_threads < 1:
+            parser.exit(2, f"train.py: error: --n-threads must be >= 1, got {args.n_threads}.\n")
+        th.set_num_threads(args.n_threads)
+    try:
+        if args.resume is not None:
+            given = [
+                name
+                for name in ("algo", "env", "n_timesteps", "eval_freq", "save_freq", "conf_file")
+                if getattr(args, name) is not None
+            ]
+            if given or args.hyperparams:
+                raise ConfigError(
+                    f"--resume takes every setting from RUN_DIR/config.yml; do not combine it with "
+                    f"{', '.join('--' + name.replace('_', '-') for name in given) or '-params'}."
+                )
+            resume(args.resume, progress=args.progress, verbose=args.verbose)
+            return 0
+        if args.algo is None or args.env is None:
+            raise ConfigError("--algo and --env are required (or --resume RUN_DIR).")
+        config = resolve_config(
+            args.algo,
+            args.env,
+            seed=args.seed,
+            scale=args.scale,
+            overrides=parse_overrides(args.hyperparams),
+            conf_file=args.conf_file,
+            n_timesteps=args.n_timesteps,
+            eval_freq=args.eval_freq,
+            save_freq=args.save_freq,
+            n_explore_steps=args.n_explore_steps,
+            eval_posterior=args.eval_posterior,
+            device=args.device,
+        )
+        run(config, args.log_folder, command=command, progress=args.progress, verbose=args.verbose)
+    except (ConfigError, TaskProtocolError) as error:
+        parser.exit(2, f"train.py: error: {error}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
