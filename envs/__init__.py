@@ -15,8 +15,10 @@ _ENVIRONMENTS = {
     "SocialRL/Racer-v0": ("envs.racer:RacerEnv", 200),
 }
 
+ENV_IDS = tuple(_ENVIRONMENTS)
+
 for _env_id, (_entry_point, _max_episode_steps) in _ENVIRONMENTS.items():
     if _env_id not in registry:
         register(id=_env_id, entry_point=_entry_point, max_episode_steps=_max_episode_steps)
 
-__all__ = ["GazeControlEnv", "GazeControlNonLinearEnv", "PointRobotEnv", "RacerEnv", "SocialNavigationEnv"]
+__all__ = ["ENV_IDS", "GazeControlEnv", "GazeControlNonLinearEnv", "PointRobotEnv", "RacerEnv", "SocialNavigationEnv"]

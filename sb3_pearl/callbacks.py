@@ -20,6 +20,8 @@ class IterationCallback(BaseCallback):
     PEARL's iterations (collection on a few tasks, then many gradient steps) have no counterpart among
     SB3's events; PEARL calls this hook on every ``IterationCallback`` inside the callback it is given
     (also inside ``CallbackList`` and ``EventCallback`` children). Return False to stop training.
+    A second event, ``on_iteration_logged()``, follows once the iteration's logs are written: there the
+    iteration is complete, on disk included (checkpoints are taken there).
     """
 
     def on_iteration_end(self) -> bool:
@@ -27,6 +29,12 @@ class IterationCallback(BaseCallback):
 
     def _on_iteration_end(self) -> bool:
         return True
+
+    def on_iteration_logged(self) -> None:
+        self._on_iteration_logged()
+
+    def _on_iteration_logged(self) -> None:
+        pass
 
     def _on_step(self) -> bool:
         return True

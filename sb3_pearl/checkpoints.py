@@ -1,7 +1,7 @@
 """Checkpoints of a PEARL run that a killed run resumes from: model, replay buffer and random states.
 
-A checkpoint is taken at the end of an iteration (after its evaluation), where no episode is in flight:
-every collection round resets the env. It holds the model zip (networks, optimizers, counters such as
+A checkpoint is taken at the end of an iteration (after its evaluation and its log row), where no episode
+is in flight: every collection round resets the env. It holds the model zip (networks, optimizers, counters such as
 ``num_timesteps``, ``n_iterations`` and ``_n_updates``), the replay buffer and the states of every random
 generator that training draws from (Python, NumPy's global generator, torch, the training env's
 ``np_random``). Restoring the generators after ``learn()``'s own setup makes a resumed run take the same
@@ -114,7 +114,7 @@ class CheckpointCallback(IterationCallback):
             restore_rng_states(self.rng_states, self.model.get_env())
             self.rng_states = None
 
-    def _on_iteration_end(self) -> bool:
+    def _on_iteration_logged(self) -> None:
+        # After the iteration's evaluation and log row, so that a resumed run repeats neither.
         if self.save_freq > 0 and self.model.n_iterations % self.save_freq == 0:
             save_checkpoint(self.model, self.folder)
-        return True

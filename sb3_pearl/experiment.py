@@ -39,7 +39,8 @@ from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plai
 from sb3_pearl.pearl import PEARL, ContextPolicy
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
-from sb3_pearl.sac_baselines import TASK_SET_DEFAULTS, train_sac_baseline
+from sb3_pearl.sac_baselines import TASK_SET_DEFAULTS, meta_test_tasks, train_sac_baseline
+from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
 
 PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
 SAC_ALGORITHMS = ("sac200", "sac")
@@ -213,7 +214,7 @@ def resolve_config(
     save_freq = run_values["eval_freq"] if save_freq is None else save_freq
     if int(save_freq) != save_freq or save_freq < 0:
         raise ConfigError(f"save_freq must be an integer >= 0 (0: no checkpoints), got {save_freq!r}.")
-    return RunConfig(
+    config = RunConfig(
         algo=algo,
         env_id=env_id,
         seed=int(seed),
@@ -227,6 +228,31 @@ def resolve_config(
         eval_posterior=eval_posterior,
         device=device,
     )
+    check_constructible(config)
+    return config
+
+
+def check_constructible(config: RunConfig) -> None:
+    """Raise a :class:`ConfigError` if the algorithm rejects the configuration or the env lacks the task protocol.
+
+    The algorithm's own checks run (without building networks) before a run folder exists, so that a sweep
+    reports every bad value before anything starts.
+    """
+    kwargs = constructor_kwargs(config)
+    env = config.make_env()
+    try:
+        if config.algo in PEARL_ALGORITHMS:
+            PEARL(env=env, _init_setup_model=False, **kwargs)
+        else:
+            check_task_protocol(env)
+            SAC(env=env, _init_setup_model=False, **{k: v for k, v in kwargs.items() if k not in TASK_SET_DEFAULTS})
+            meta_test_tasks(config.make_env, {key: kwargs[key] for key in TASK_SET_DEFAULTS if key in kwargs})
+    except TaskProtocolError as error:
+        raise ConfigError(f"{config.env_id}: {error}") from error
+    except (ValueError, TypeError, AssertionError) as error:
+        raise ConfigError(f"{config.algo} rejects the hyperparameters for {config.env_id}: {error}") from error
+    finally:
+        env.close()
 
 
 def positive_int(name: str, value: Any) -> None:

@@ -403,6 +403,8 @@ class PEARL(OffPolicyAlgorithm):
             self.logger.record("time/iterations", self.n_iterations, exclude="tensorboard")
             if log_interval > 0 and self.n_iterations % log_interval == 0:
                 self.dump_logs()
+            for iteration_callback in iteration_callbacks(callback):
+                iteration_callback.on_iteration_logged()
         callback.on_training_end()
         return self
 

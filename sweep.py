@@ -1,0 +1,110 @@
+"""Run a grid of algorithms x envs x seeds with Ray, each run exactly as ``train.py`` would run it.
+
+    python sweep.py --algos rbf_pearl pearl sac200 --envs SocialRL/Racer-v0 --seeds 0 1 2 3 4
+    python sweep.py --algos rbf_pearl --envs SocialRL/Racer-v0 --seeds 0 1 --address ray://head:10001
+
+Without ``--address`` Ray starts local worker processes on this machine (``--num-cpus`` of them in
+total, ``--cpus-per-run`` each); with ``--address`` the same command submits to a running Ray cluster,
+whose nodes must see the same ``--log-folder`` (shared storage). Every configuration is resolved (and
+every bad value reported) before anything starts; the runs land in the usual run folders
+``LOGDIR/<algo>/<env slug>_<n>/``. Ray is an optional extra: ``pip install -e ".[sweep]"``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+from typing import Any
+
+from sb3_pearl.experiment import ALGORITHMS, RunConfig, resolve_config, run
+from sb3_pearl.hyperparams import SCALES, ConfigError, parse_overrides
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of sweep.py."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algos", nargs="+", required=True, help=f"algorithms among {', '.join(ALGORITHMS)}")
+    parser.add_argument("--envs", nargs="+", required=True, help="env ids")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0], help="seeds (default 0)")
+    parser.add_argument("-f", "--log-folder", default="logs", help="folder of the run folders (default logs)")
+    parser.add_argument("--scale", default="cpu", help=f"hyperparameter scale: {', '.join(SCALES)} (default cpu)")
+    parser.add_argument("-n", "--n-timesteps", type=int, help="override n_timesteps of every run")
+    parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
+    parser.add_argument("--eval-posterior", default="mean", help="meta-test z: mean or product")
+    parser.add_argument("--address", help="Ray cluster address (default: start Ray locally)")
+    parser.add_argument("--num-cpus", type=int, help="local Ray: CPUs to use (default: all)")
+    parser.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default 1)")
+    return parser
+
+
+def train_one(config: RunConfig, log_folder: str, command: list[str], n_threads: int) -> str:
+    """One run of the grid, in a Ray worker; returns its run folder."""
+    import torch as th
+
+    th.set_num_threads(n_threads)
+    return str(run(config, log_folder, command=command, verbose=0))
+
+
+def run_grid(configs: list[RunConfig], log_folder: str, command: list[str], args: argparse.Namespace) -> list[Any]:
+    """Submit every configuration to Ray and wait; returns each run's folder or the exception it raised."""
+    import ray
+
+    init_kwargs: dict[str, Any] = {"address": args.address, "include_dashboard": False, "log_to_driver": False}
+    if args.address is None and args.num_cpus is not None:
+        init_kwargs["num_cpus"] = args.num_cpus
+    ray.init(**init_kwargs)
+    try:
+        remote = ray.remote(num_cpus=args.cpus_per_run, max_retries=0)(train_one)
+        pending = {remote.remote(config, log_folder, command, args.cpus_per_run): config for config in configs}
+        outcomes: dict[Any, Any] = {}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            config = pending.pop(done[0])
+            try:
+                outcomes[id(config)] = ray.get(done[0])
+                print(f"done: {config.algo} {config.env_id} seed {config.seed} -> {outcomes[id(config)]}", flush=True)
+            except Exception as error:  # a failed run must not stop the others; it is reported at the end
+                outcomes[id(config)] = error
+                print(f"FAILED: {config.algo} {config.env_id} seed {config.seed}: {error}", flush=True)
+        return [outcomes[id(config)] for config in configs]
+    finally:
+        ray.shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Resolve the grid, run it, and return 0 if every run succeeded (1 otherwise, 2 for bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.cpus_per_run < 1:
+        parser.exit(2, f"sweep.py: error: --cpus-per-run must be >= 1, got {args.cpus_per_run}.\n")
+    try:
+        overrides = parse_overrides(args.hyperparams)
+        configs = [
+            resolve_config(
+                algo,
+                env_id,
+                seed=seed,
+                scale=args.scale,
+                overrides=overrides,
+                n_timesteps=args.n_timesteps,
+                eval_posterior=args.eval_posterior,
+                device="cpu",
+            )
+            for algo, env_id, seed in itertools.product(args.algos, args.envs, args.seeds)
+        ]
+    except ConfigError as error:
+        parser.exit(2, f"sweep.py: error: {error}\n")
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        parser.exit(2, 'sweep.py: error: Ray is not installed; pip install -e ".[sweep]" (or pip install ray).\n')
+    command = [sys.argv[0], *(sys.argv[1:] if argv is None else argv)]
+    outcomes = run_grid(configs, args.log_folder, command, args)
+    failures = [outcome for outcome in outcomes if isinstance(outcome, Exception)]
+    print(f"{len(outcomes) - len(failures)} of {len(outcomes)} runs finished in {args.log_folder}.")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""The hyperparameter files and their loader: layers, overrides, validation and cross-file consistency."""
+
+from __future__ import annotations
+
+import pathlib
+
+import pytest
+import yaml
+
+from envs import ENV_IDS
+from sb3_pearl.experiment import ALGORITHMS, HYPERPARAMS_DIR, PEARL_ALGORITHMS, resolve_config
+from sb3_pearl.hyperparams import ConfigError, merge, parse_overrides, resolve_entry
+
+# The paper's per-family settings (ENVIRONMENTS.md section 5): latent d, RBF units k, meta-training steps.
+PAPER_SETTINGS = {
+    "SocialRL/GazeControl-v0": (3, 9, 1_600_000),
+    "SocialRL/GazeControlNonLinear-v0": (3, 9, 1_800_000),
+    "SocialRL/SocialNavigation-v0": (5, 5, 6_000_000),
+    "SocialRL/Racer-v0": (3, 9, 1_100_000),
+}
+# What distinguishes the four PEARL variants; everything else must be identical.
+VARIANT_KEYS = {"policy"}
+VARIANT_POLICY_KWARGS = {"latent_transform", "rbf_trainable", "rbf_range", "n_rbf"}
+
+
+def test_layers_replace_in_order_and_merge_mappings():
+    content = {
+        "default": {"a": 1, "b": 1, "kw": {"x": 1, "y": 1}, "paper": {"a": 2, "kw": {"x": 2}}},
+        "Env-v0": {"b": 3, "kw": {"y": 3}, "paper": {"b": 4}},
+    }
+    assert resolve_entry(content, "Env-v0", "cpu") == {"a": 1, "b": 3, "kw": {"x": 1, "y": 3}}
+    assert resolve_entry(content, "Env-v0", "paper") == {"a": 2, "b": 4, "kw": {"x": 2, "y": 3}}
+    assert resolve_entry(content, "Other-v0", "cpu") == {"a": 1, "b": 1, "kw": {"x": 1, "y": 1}}
+
+
+def test_unknown_scale_and_missing_entry_are_errors():
+    with pytest.raises(ConfigError, match="Unknown scale 'huge'; allowed: cpu, paper"):
+        resolve_entry({"default": {}}, "Env-v0", "huge")
+    with pytest.raises(ConfigError, match="no entry for 'Env-v0' and no 'default'; env ids in it: A-v0"):
+        resolve_entry({"A-v0": {}}, "Env-v0", "cpu")
+
+
+def test_overrides_read_values_as_yaml_and_nest_with_dots():
+    overrides = parse_overrides(["kl_lambda:0.01", "policy_kwargs.n_rbf:12", "policy_kwargs.net_arch:[8, 8]", "x:abc"])
+    assert overrides == {"kl_lambda": 0.01, "policy_kwargs": {"n_rbf": 12, "net_arch": [8, 8]}, "x": "abc"}
+    assert merge({"policy_kwargs": {"n_rbf": 9, "rbf_trainable": True}}, overrides)["policy_kwargs"] == {
+        "n_rbf": 12,
+        "rbf_trainable": True,
+        "net_arch": [8, 8],
+    }
+
+
+@pytest.mark.parametrize("item", ["no_colon", ":value", "key:[unclosed"])
+def test_bad_override_items_are_errors(item):
+    with pytest.raises(ConfigError, match="-params"):
+        parse_overrides([item])
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+@pytest.mark.parametrize("scale", ["cpu", "paper"])
+def test_every_file_resolves_for_every_env(algo, scale):
+    for env_id in ENV_IDS:
+        config = resolve_config(algo, env_id, scale=scale)
+        assert config.n_timesteps >= 1 and config.eval_freq >= 1
+        # config.yml must be plain YAML.
+        assert yaml.safe_load(yaml.safe_dump(config.hyperparams)) == config.hyperparams
+
+
+def _comparable(config) -> tuple[dict, dict]:
+    hyperparams = {key: value for key, value in config.hyperparams.items() if key not in VARIANT_KEYS}
+    policy_kwargs = hyperparams.pop("policy_kwargs")
+    return hyperparams, {key: value for key, value in policy_kwargs.items() if key not in VARIANT_POLICY_KWARGS}
+
+
+@pytest.mark.parametrize("scale", ["cpu", "paper"])
+def test_pearl_variants_differ_only_in_their_latent_transform(scale):
+    for env_id in ENV_IDS:
+        reference = resolve_config("rbf_pearl", env_id, scale=scale)
+        for algo in PEARL_ALGORITHMS:
+            config = resolve_config(algo, env_id, scale=scale)
+            assert _comparable(config) == _comparable(reference), (algo, env_id)
+            assert (config.n_timesteps, config.eval_freq) == (reference.n_timesteps, reference.eval_freq)
+        # The parameter-matched PEARL lifts z to as many features as the RBF layer: the same k.
+        n_rbf = reference.hyperparams["policy_kwargs"].get("n_rbf", 9)
+        assert resolve_config("pearl", env_id, scale=scale).hyperparams["policy_kwargs"].get("n_rbf", 9) == n_rbf
+
+
+def test_variant_policies():
+    kwargs = {algo: resolve_config(algo, "SocialRL/Racer-v0").hyperparams for algo in PEARL_ALGORITHMS}
+    assert kwargs["rbf_pearl"]["policy"] == kwargs["rbf_pearl_fp"]["policy"] == "RBFContextPolicy"
+    assert kwargs["rbf_pearl"]["policy_kwargs"]["rbf_trainable"] is True
+    assert kwargs["rbf_pearl_fp"]["policy_kwargs"]["rbf_trainable"] is False
+    assert kwargs["pearl"]["policy_kwargs"]["latent_transform"] == "mlp"
+    assert kwargs["vanilla_pearl"]["policy_kwargs"]["latent_transform"] == "identity"
+
+
+@pytest.mark.parametrize("env_id", sorted(PAPER_SETTINGS))
+def test_paper_scale_matches_the_paper(env_id):
+    latent_dim, n_rbf, n_timesteps = PAPER_SETTINGS[env_id]
+    config = resolve_config("rbf_pearl", env_id, scale="paper")
+    hyperparams = config.hyperparams
+    assert config.n_timesteps == n_timesteps
+    assert hyperparams["latent_dim"] == latent_dim
+    assert hyperparams["policy_kwargs"].get("n_rbf", 9) == n_rbf
+    assert (hyperparams["n_train_tasks"], hyperparams["n_test_tasks"]) == (100, 20)
+    assert hyperparams["policy_kwargs"]["net_arch"] == [300, 300, 300]
+    assert hyperparams["policy_kwargs"]["encoder_net_arch"] == [200, 200, 200]
+
+
+@pytest.mark.parametrize("scale", ["cpu", "paper"])
+def test_sac_has_pearls_gradient_steps_per_env_step(scale):
+    for env_id in ENV_IDS:
+        pearl = resolve_config("rbf_pearl", env_id, scale=scale).hyperparams
+        sac = resolve_config("sac", env_id, scale=scale).hyperparams
+        steps_per_iteration = pearl["n_tasks_per_iteration"] * (
+            pearl["n_prior_steps"] + pearl["n_posterior_steps"] + pearl["n_extra_posterior_steps"]
+        )
+        assert sac["gradient_steps"] / sac["train_freq"] == pytest.approx(pearl["gradient_steps"] / steps_per_iteration)
+
+
+@pytest.mark.parametrize("algo", ["sac", "sac200"])
+@pytest.mark.parametrize("scale", ["cpu", "paper"])
+def test_sac_baselines_use_pearls_test_tasks(algo, scale):
+    for env_id in ENV_IDS:
+        pearl = resolve_config("rbf_pearl", env_id, scale=scale).hyperparams
+        sac = resolve_config(algo, env_id, scale=scale).hyperparams
+        for key in ("n_train_tasks", "n_test_tasks", "task_seed"):
+            assert sac[key] == pearl[key], (env_id, key)
+
+
+def test_files_are_the_documented_ones():
+    assert sorted(path.stem for path in pathlib.Path(HYPERPARAMS_DIR).glob("*.yml")) == sorted(ALGORITHMS)

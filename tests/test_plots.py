@@ -1,0 +1,306 @@
+"""Plots and table from run folders: plotted numbers, table layout and IQM, collapse panels, z figures, errors."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+from conftest import tiny_pearl_kwargs
+from scipy.stats import trim_mean
+
+from envs import RacerEnv
+from sb3_pearl import PEARL, plots
+from sb3_pearl.plots import PlotError
+
+POINT = "SocialRL/PointRobot-v0"
+RACER = "SocialRL/Racer-v0"
+N_TASKS = 4
+META_STEPS = np.array([100, 200, 300])
+SAC_STEPS = np.array([1000, 2000, 3000])
+RNG = np.random.default_rng(0)
+# Known per-task returns [evaluations, tasks] of every synthetic run, by (algo, env id): one array per seed.
+# Point-robot means stay within (-10, 10), so the table prints them with 2 decimals.
+RETURNS = {
+    ("pearl", POINT): [RNG.normal(-6.0, 1.0, (3, N_TASKS)) for _ in range(2)],
+    ("rbf_pearl", POINT): [RNG.normal(-4.0, 1.0, (3, N_TASKS)) for _ in range(3)],
+    ("sac200", POINT): [RNG.normal(-8.0, 1.0, (1, N_TASKS)) for _ in range(2)],
+    ("sac", POINT): [RNG.normal(-2.0, 1.0, (3, N_TASKS)) for _ in range(2)],
+    ("pearl", RACER): [RNG.normal(55.0, 3.0, (3, N_TASKS)) for _ in range(2)],
+    ("rbf_pearl", RACER): [RNG.normal(50.0, 3.0, (3, N_TASKS)) for _ in range(2)],
+}
+
+
+def write_config(run_dir: Path, algo: str, env_id: str, seed: int, n_explore_steps: int = 200) -> None:
+    config = dict(
+        algo=algo,
+        env_id=env_id,
+        seed=seed,
+        scale="cpu",
+        env_kwargs={},
+        hyperparams={},
+        eval=dict(n_explore_steps=n_explore_steps, posterior="product"),
+    )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+
+
+def write_run(logdir: Path, algo: str, env_id: str, seed: int, task_returns: np.ndarray, timesteps: np.ndarray) -> Path:
+    """A run folder as train.py writes it, with one evaluation episode per task."""
+    run_dir = logdir / algo / f"{plots.env_slug(env_id)}_{seed}"
+    write_config(run_dir, algo, env_id, seed)
+    np.savez(
+        run_dir / "evaluations.npz",
+        timesteps=timesteps,
+        results=task_returns,
+        ep_lengths=np.full(task_returns.shape, 20),
+        task_returns=task_returns[:, :, None],
+    )
+    return run_dir
+
+
+def timesteps_of(algo: str) -> np.ndarray:
+    return {"sac200": np.array([200]), "sac": SAC_STEPS}.get(algo, META_STEPS)
+
+
+@pytest.fixture
+def logdir(tmp_path: Path) -> Path:
+    for (algo, env_id), runs in RETURNS.items():
+        for seed, task_returns in enumerate(runs, start=1):
+            write_run(tmp_path / "logs", algo, env_id, seed, task_returns, timesteps_of(algo))
+    return tmp_path / "logs"
+
+
+def seed_mean_std(algo: str, env_id: str) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std over seeds of the mean over tasks, per evaluation."""
+    per_seed = np.stack([returns.mean(axis=1) for returns in RETURNS[algo, env_id]])
+    return per_seed.mean(axis=0), per_seed.std(axis=0)
+
+
+# -- curves and the SAC figure -------------------------------------------------------------------------
+
+
+def test_curves_one_line_per_algorithm_and_sac200_as_level(logdir):
+    axis = plots.curves_figure(logdir, POINT).axes[0]
+    lines = {line.get_label(): line for line in axis.get_lines()}
+    assert list(lines) == ["PEARL (n=2)", "RBF-PEARL (n=3)", "SAC-200 (n=2)"]  # full SAC has another x axis
+    for algo, label in (("pearl", "PEARL (n=2)"), ("rbf_pearl", "RBF-PEARL (n=3)")):
+        np.testing.assert_array_equal(lines[label].get_xdata(), META_STEPS)
+        np.testing.assert_allclose(lines[label].get_ydata(), seed_mean_std(algo, POINT)[0])
+    np.testing.assert_allclose(lines["SAC-200 (n=2)"].get_ydata(), seed_mean_std("sac200", POINT)[0][-1])
+
+
+def test_curves_align_seeds_on_shared_timesteps(tmp_path):
+    long_run, short_run = np.array([[1.0, 3.0], [2.0, 4.0], [5.0, 5.0]]), np.array([[3.0, 5.0], [4.0, 6.0]])
+    write_run(tmp_path, "pearl", POINT, 1, long_run, META_STEPS)
+    write_run(tmp_path, "pearl", POINT, 2, short_run, META_STEPS[:2])
+    (line,) = plots.curves_figure(tmp_path, POINT).axes[0].get_lines()
+    np.testing.assert_array_equal(line.get_xdata(), META_STEPS[:2])
+    np.testing.assert_allclose(line.get_ydata(), [3.0, 4.0])
+
+
+def test_curves_algos_selects_folders(logdir):
+    axis = plots.curves_figure(logdir, POINT, algos=["rbf_pearl"]).axes[0]
+    assert [line.get_label() for line in axis.get_lines()] == ["RBF-PEARL (n=3)"]
+
+
+def test_sac_figure_has_the_sac_curve_and_pearl_levels(logdir):
+    axis = plots.sac_figure(logdir, POINT).axes[0]
+    lines = {line.get_label(): line for line in axis.get_lines()}
+    assert list(lines) == ["SAC (n=2)", "PEARL (200 steps) (n=2)", "RBF-PEARL (200 steps) (n=3)"]
+    np.testing.assert_array_equal(lines["SAC (n=2)"].get_xdata(), SAC_STEPS)
+    np.testing.assert_allclose(lines["SAC (n=2)"].get_ydata(), seed_mean_std("sac", POINT)[0])
+    np.testing.assert_allclose(
+        lines["RBF-PEARL (200 steps) (n=3)"].get_ydata(), seed_mean_std("rbf_pearl", POINT)[0][-1]
+    )
+
+
+# -- table ---------------------------------------------------------------------------------------------
+
+
+def table_rows(table: str) -> dict[str, list[str]]:
+    rows = [line.strip("|").split(" | ") for line in table.splitlines() if line.startswith("| ")]
+    return {row[0].strip(): [cell.strip() for cell in row[1:]] for row in rows}
+
+
+def test_table_has_the_papers_layout_and_numbers(logdir):
+    table = plots.final_table(logdir, reps=200)
+    rows = table_rows(table)
+    assert list(rows) == ["Algorithm", "PEARL", "RBF-PEARL", "SAC-200", "SAC"]
+    assert rows["Algorithm"] == ["Racer", "Point robot"]
+    assert rows["SAC-200"][0] == rows["SAC"][0] == "n/a"
+    for algo, name in (("pearl", "PEARL"), ("rbf_pearl", "RBF-PEARL"), ("sac200", "SAC-200"), ("sac", "SAC")):
+        mean, std = seed_mean_std(algo, POINT)
+        assert rows[name][1].replace("**", "").startswith(f"{mean[-1]:.2f} ± {std[-1]:.2f} (IQM ")
+    mean, std = seed_mean_std("pearl", RACER)
+    assert rows["PEARL"][0].startswith(f"**{mean[-1]:.1f}** ± {std[-1]:.1f}")  # best of the Racer column
+    # Full SAC has the highest point-robot mean but is not ranked: RBF-PEARL is bold.
+    assert rows["RBF-PEARL"][1].startswith("**") and "**" not in rows["SAC"][1]
+    assert (
+        "Seeds per cell: PEARL / Racer 2, PEARL / Point robot 2, RBF-PEARL / Racer 2, RBF-PEARL / Point robot 3"
+        in table
+    )
+
+
+def test_table_iqm_interval_contains_the_iqm(logdir):
+    rows = table_rows(plots.final_table(logdir, envs=[POINT], reps=200))
+    scores = np.stack([returns[-1] for returns in RETURNS["rbf_pearl", POINT]])
+    iqm, low, high = map(float, re.search(r"IQM (\S+) \[(\S+), (\S+)\]", rows["RBF-PEARL"][0]).groups())
+    assert iqm == pytest.approx(trim_mean(scores, 0.25, axis=None), abs=0.005)
+    assert low <= iqm <= high and low < high
+
+
+def test_table_needs_task_returns(tmp_path):
+    run_dir = write_run(tmp_path, "pearl", POINT, 1, np.zeros((3, N_TASKS)), META_STEPS)
+    np.savez(run_dir / "evaluations.npz", timesteps=META_STEPS, results=np.zeros((3, N_TASKS)))
+    with pytest.raises(PlotError, match="has no 'task_returns'"):
+        plots.final_table(tmp_path, reps=10)
+
+
+# -- errors --------------------------------------------------------------------------------------------
+
+
+def test_missing_env_names_what_is_there(logdir):
+    with pytest.raises(PlotError, match=r"No runs of SocialRL/GazeControl-v0 .*has runs of: SocialRL/Racer-v0 \(pearl"):
+        plots.curves_figure(logdir, "SocialRL/GazeControl-v0")
+    with pytest.raises(PlotError, match=r"No runs of SocialRL/PointRobot-v0 for maml_ppo .*pearl, rbf_pearl"):
+        plots.curves_figure(logdir, POINT, algos=["maml_ppo"])
+
+
+def test_empty_or_missing_logdir(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(PlotError, match="has no run folders at all"):
+        plots.final_table(tmp_path / "empty")
+    with pytest.raises(PlotError, match="is not a folder; expected a log folder"):
+        plots.curves_figure(tmp_path / "missing", POINT)
+
+
+def test_cli_error_exits_with_the_message(logdir, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        plots.main(["sac", str(logdir), "--env", RACER, "-o", "sac.png"])
+    assert exit_info.value.code == 2
+    assert "No per-task SAC runs (folder sac/) of SocialRL/Racer-v0" in capsys.readouterr().err
+
+
+def test_cli_writes_a_png(logdir, tmp_path):
+    output = tmp_path / "figures" / "curves.png"
+    command = [sys.executable, "-m", "sb3_pearl.plots", "curves", str(logdir), "--env", POINT, "-o", str(output)]
+    subprocess.run(command, check=True, capture_output=True)
+    assert output.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# -- posterior collapse --------------------------------------------------------------------------------
+
+PROGRESS_HEADER = ["rollout/ep_rew_mean", "time/total_timesteps", "train/kl", "train/kl_dim_0", "train/kl_dim_1"]
+PROGRESS_HEADER += [
+    "train/kl_dim_2",
+    "train/posterior_var_dim_0",
+    "train/posterior_var_dim_1",
+    "train/posterior_var_dim_2",
+]
+
+
+def write_progress(run_dir: Path) -> None:
+    """SB3's CSV layout: the first row was logged before any training key existed, so its train/ cells are empty."""
+    rows = [["-10.0", "40", "", "", "", "", "", "", ""]]
+    rows += [["-9.0", str(80 + 40 * i), "0.6", "0.1", "0.2", "0.3", "0.5", str(0.9 - 0.1 * i), "1.0"] for i in range(3)]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "progress.csv").write_text("\n".join(",".join(row) for row in [PROGRESS_HEADER, *rows]) + "\n")
+
+
+def test_collapse_has_one_line_per_dimension_and_skips_empty_rows(tmp_path):
+    run_dirs = [tmp_path / "rbf_pearl" / f"SocialRL-PointRobot-v0_{seed}" for seed in (1, 2)]
+    for run_dir in run_dirs:
+        write_progress(run_dir)
+    figure = plots.collapse_figure(run_dirs)
+    assert len(figure.axes) == 4
+    for axis in figure.axes:
+        assert len(axis.get_lines()) == 3
+    variance_line = figure.axes[3].get_lines()[1]  # bottom row, second run, dim 1
+    np.testing.assert_array_equal(variance_line.get_xdata(), [80, 120, 160])
+    np.testing.assert_allclose(variance_line.get_ydata(), [0.9, 0.8, 0.7])
+
+
+def test_collapse_errors_for_a_missing_log_or_a_non_pearl_log(tmp_path):
+    with pytest.raises(PlotError, match=r"progress\.csv does not exist"):
+        plots.collapse_figure([tmp_path])
+    (tmp_path / "progress.csv").write_text("time/total_timesteps,rollout/ep_rew_mean\n10,1.0\n")
+    with pytest.raises(PlotError, match="no train/kl_dim_<j> columns"):
+        plots.collapse_figure([tmp_path])
+
+
+# -- task colours --------------------------------------------------------------------------------------
+
+
+def test_task_colours_by_type():
+    weights = [np.array([0.7, 0.2, 0.1]), np.array([0.1, 0.1, 0.8])]
+    gaze_env = SimpleNamespace(unwrapped=SimpleNamespace(task_components=("vis", "aud", "mov")))
+    colours = plots.task_colours(weights, gaze_env)
+    assert colours.categories == ("vis", "aud", "mov") and colours.values.tolist() == [0, 2]
+
+    racer = RacerEnv()
+    racer_tasks = racer.sample_tasks(10, seed=0)
+    expected = [int(np.argmax([max(t["mu"][m, : t["n_components"][m]]) for m in range(3)])) for t in racer_tasks]
+    assert plots.task_colours(racer_tasks, racer).values.tolist() == expected
+
+    plain_env = SimpleNamespace(unwrapped=SimpleNamespace())
+    goals = plots.task_colours([np.array([0.0, 1.0]), np.array([-1.0, 0.0])], plain_env)
+    assert goals.categories is None and goals.values == pytest.approx([np.pi / 2, np.pi])
+    fallback = plots.task_colours([{"weights": []}] * 3, plain_env)
+    assert fallback.title == "task index" and fallback.values.tolist() == [0, 1, 2]
+
+
+# -- z and RBF figures from a trained model ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def trained_runs(tmp_path_factory) -> dict[str, Path]:
+    """A tiny RBF-PEARL and a tiny vanilla PEARL run folder of the point robot, with model.zip and config.yml."""
+    root = tmp_path_factory.mktemp("logs")
+    runs = {}
+    for algo, policy in (("rbf_pearl", "RBFContextPolicy"), ("vanilla_pearl", "ContextPolicy")):
+        model = PEARL(policy, gym.make(POINT), device="cpu", **tiny_pearl_kwargs())
+        model.learn(total_timesteps=250)
+        run_dir = root / algo / "SocialRL-PointRobot-v0_1"
+        write_config(run_dir, algo, POINT, seed=1, n_explore_steps=20)
+        model.save(run_dir / "model.zip")
+        runs[algo] = run_dir
+    return runs
+
+
+def scattered_points(axis) -> np.ndarray:
+    return np.concatenate([collection.get_offsets() for collection in axis.collections])
+
+
+def test_latents_one_marker_per_task_at_the_adapted_z(trained_runs):
+    run_dir = trained_runs["rbf_pearl"]
+    model, env, config = plots.load_run_model(run_dir)
+    expected = plots.adapted_latents(model, env, model.train_tasks, config)
+    points = scattered_points(plots.latents_figure(run_dir, dims=(1, 0)).axes[0])
+    np.testing.assert_allclose(points, expected[:, [1, 0]], rtol=1e-6)
+    test_points = scattered_points(plots.latents_figure(run_dir, task_set="test").axes[0])
+    assert len(test_points) == len(model.test_tasks) == 2
+    with pytest.raises(PlotError, match=r"dimension\(s\) \[2\] do not exist"):
+        plots.latents_figure(run_dir, dims=(0, 2))
+
+
+def test_rbf_figure_draws_k_gaussians_and_the_tasks(trained_runs):
+    axis = plots.rbf_figure(trained_runs["rbf_pearl"], dim=1).axes[0]
+    assert len(axis.get_lines()) == 9  # the default n_rbf
+    assert len(scattered_points(axis)) == tiny_pearl_kwargs()["n_train_tasks"]
+    assert max(line.get_ydata().max() for line in axis.get_lines()) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_rbf_figure_needs_an_rbf_policy(trained_runs):
+    with pytest.raises(PlotError, match="uses IdentityTransform as latent transform, not the RBF layer"):
+        plots.rbf_figure(trained_runs["vanilla_pearl"])
+
+
+def test_latents_needs_model_and_config(tmp_path):
+    write_config(tmp_path, "rbf_pearl", POINT, seed=1)
+    with pytest.raises(PlotError, match=r"model\.zip does not exist"):
+        plots.latents_figure(tmp_path)

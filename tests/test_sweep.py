@@ -1,0 +1,46 @@
+"""sweep.py: a 2-run grid on local Ray workers lands in the usual run folders; bad input fails early."""
+
+from __future__ import annotations
+
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TINY_SAC200 = ["n_train_tasks:4", "n_test_tasks:2", "learning_starts:20", "batch_size:8", "policy_kwargs.net_arch:[16]"]
+
+
+def sweep(*args: str, cwd: pathlib.Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "sweep.py"), *args], cwd=cwd, capture_output=True, text=True, timeout=600
+    )
+
+
+def test_two_run_grid_runs_locally(tmp_path):
+    pytest.importorskip("ray")
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "--seeds", "0", "1", "-f", "logs",
+        "-n", "40", "--num-cpus", "2", "-params", *TINY_SAC200, "gradient_steps:1",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "2 of 2 runs finished" in result.stdout
+    run_dirs = sorted((tmp_path / "logs" / "sac200").iterdir())
+    assert [path.name for path in run_dirs] == ["SocialRL-PointRobot-v0_1", "SocialRL-PointRobot-v0_2"]
+    seeds = set()
+    for run_dir in run_dirs:
+        seeds.add(yaml.safe_load((run_dir / "config.yml").read_text())["seed"])
+        with np.load(run_dir / "evaluations.npz") as evaluations:
+            assert evaluations["task_returns"].shape == (1, 2, 1)
+    assert seeds == {0, 1}
+
+
+def test_bad_grid_fails_before_anything_runs(tmp_path):
+    result = sweep("--algos", "sac200", "ppo", "--envs", "SocialRL/PointRobot-v0", "-f", "logs", cwd=tmp_path)
+    assert result.returncode == 2
+    assert "Unknown algorithm 'ppo'" in result.stderr
+    assert not (tmp_path / "logs").exists()

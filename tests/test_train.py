@@ -1,0 +1,246 @@
+"""train.py end to end on the point robot: run folders, config round trip, resume, bad input."""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+import yaml
+
+from sb3_pearl import PEARL, IterationCallback
+from sb3_pearl.experiment import ALGORITHMS, PEARL_ALGORITHMS, read_config, resolve_config, resume, run
+from sb3_pearl.hyperparams import ConfigError, parse_overrides
+from sb3_pearl.latent_transforms import DEFAULT_N_RBF
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+import train
+
+ENV_ID = "SocialRL/PointRobot-v0"
+# A few hundred steps: 160 initial steps, then iterations of 80 steps with 4 gradient steps each.
+TINY_PEARL = [
+    "n_train_tasks:4",
+    "n_test_tasks:2",
+    "latent_dim:2",
+    "n_initial_steps:40",
+    "n_tasks_per_iteration:2",
+    "n_prior_steps:20",
+    "n_extra_posterior_steps:20",
+    "gradient_steps:4",
+    "meta_batch_size:2",
+    "batch_size:8",
+    "context_batch_size:5",
+    "policy_kwargs.net_arch:[16, 16]",
+    "policy_kwargs.encoder_net_arch:[16]",
+]
+TINY_SAC = [
+    "n_train_tasks:4",
+    "n_test_tasks:2",
+    "learning_starts:20",
+    "batch_size:8",
+    "gradient_steps:1",
+    "policy_kwargs.net_arch:[16]",
+]
+TINY_ARGS = {
+    **{algo: (["-n", "480", "--eval-freq", "2", "--n-explore-steps", "20"], TINY_PEARL) for algo in PEARL_ALGORITHMS},
+    "sac200": (["-n", "60"], TINY_SAC),
+    "sac": (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "first_test_tasks:2"]),
+}
+
+
+def train_cli(log_folder: pathlib.Path, algo: str, *extra: str) -> int:
+    """train.py's main() in-process (its exit status) on the point robot with a tiny configuration."""
+    cli_args, params = TINY_ARGS[algo]
+    argv = ["--algo", algo, "--env", ENV_ID, "-f", str(log_folder), "-v", "0", *cli_args, *extra]
+    return train.main([*argv, "-params", *params])
+
+
+def tiny_config(algo: str = "vanilla_pearl", **kwargs):
+    """The configuration train_cli() resolves, for the in-process API."""
+    cli_args, params = TINY_ARGS[algo]
+    n_timesteps = int(cli_args[1])
+    eval_freq = int(cli_args[3]) if "--eval-freq" in cli_args else None
+    explore = {"n_explore_steps": 20} if algo in PEARL_ALGORITHMS else {}
+    return resolve_config(
+        algo,
+        ENV_ID,
+        overrides=parse_overrides(params),
+        n_timesteps=n_timesteps,
+        eval_freq=eval_freq,
+        **explore,
+        **kwargs,
+    )
+
+
+@pytest.mark.parametrize("algo", ALGORITHMS)
+def test_train_writes_a_complete_run_folder(tmp_path, algo):
+    assert train_cli(tmp_path, algo) == 0
+    run_dir = tmp_path / algo / "SocialRL-PointRobot-v0_1"
+    assert (run_dir / "config.yml").is_file()
+    assert (run_dir / "progress.csv").stat().st_size > 0
+    assert list(run_dir.glob("events.out.tfevents.*"))
+    with np.load(run_dir / "evaluations.npz") as file:
+        evaluations = dict(file)
+    n_evaluations, n_tasks, n_episodes = evaluations["task_returns"].shape
+    assert n_tasks == 2 and n_episodes == 1
+    assert evaluations["results"].shape == (n_evaluations, 2)
+    assert evaluations["timesteps"].shape == (n_evaluations,)
+    if algo in PEARL_ALGORITHMS:
+        # 160 initial steps, then 4 iterations of 80 steps; meta-tests after iterations 2 and 4.
+        assert list(evaluations["timesteps"]) == [320, 480]
+        model = PEARL.load(run_dir / "model.zip")
+        assert model.num_timesteps == 480 and model.n_iterations == 4
+        assert not (run_dir / "checkpoint").exists()
+    elif algo == "sac200":
+        assert list(evaluations["timesteps"]) == [60]
+        assert sorted(path.name for path in (run_dir / "tasks").iterdir()) == ["task_00", "task_01"]
+    else:
+        assert list(evaluations["timesteps"]) == [40, 80]
+
+
+def test_run_folders_count_up(tmp_path):
+    for _ in range(2):
+        assert train_cli(tmp_path, "sac200", "-params", "n_test_tasks:1") == 0
+    assert sorted(path.name for path in (tmp_path / "sac200").iterdir()) == [
+        "SocialRL-PointRobot-v0_1",
+        "SocialRL-PointRobot-v0_2",
+    ]
+
+
+def test_config_round_trip(tmp_path):
+    assert train_cli(tmp_path, "rbf_pearl", "--seed", "3") == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    with (run_dir / "config.yml").open() as file:
+        content = yaml.safe_load(file)
+    assert content["seed"] == 3 and content["scale"] == "cpu" and content["algo"] == "rbf_pearl"
+    assert content["command"][content["command"].index("--seed") + 1] == "3"
+    assert set(content["versions"]) >= {"sb3_pearl", "stable_baselines3", "torch", "gymnasium"}
+    config = read_config(run_dir)
+    assert config == tiny_config("rbf_pearl", seed=3)
+    # Every constructor argument is recorded, defaults included, and the model was built with them.
+    model = PEARL.load(run_dir / "model.zip")
+    for key in ("kl_lambda", "reward_scale", "tau", "gamma", "buffer_size", "latent_dim", "context_batch_size"):
+        assert getattr(model, key) == config.hyperparams[key], key
+    assert model.policy.latent_transform == "rbf"
+    assert list(model.policy.actor.transform.centres.shape) == [2, DEFAULT_N_RBF]
+
+
+class CrashAfterIteration(IterationCallback):
+    """Raises once the model has finished ``iteration`` iterations (after that iteration's checkpoint)."""
+
+    def __init__(self, iteration: int):
+        super().__init__()
+        self.iteration = iteration
+
+    def _on_iteration_logged(self) -> None:
+        if self.model.n_iterations == self.iteration:
+            raise KeyboardInterrupt("simulated kill")
+
+
+def test_resume_continues_where_the_killed_run_stopped(tmp_path):
+    config = tiny_config("rbf_pearl", save_freq=1)
+    straight = run(config, tmp_path / "straight", verbose=0)
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashAfterIteration(3)])
+    killed = tmp_path / "killed" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    assert (killed / "checkpoint" / "model.zip").is_file() and not (killed / "model.zip").exists()
+    assert PEARL.load(killed / "checkpoint" / "model.zip").n_iterations == 3
+    resume(killed, verbose=0)
+
+    # The counters continue, and with the restored random states the resumed run is the uninterrupted one.
+    resumed_model, straight_model = PEARL.load(killed / "model.zip"), PEARL.load(straight / "model.zip")
+    for key in ("num_timesteps", "n_iterations", "_n_updates", "_episode_num"):
+        assert getattr(resumed_model, key) == getattr(straight_model, key), key
+    for (name, resumed), straight_parameter in zip(
+        resumed_model.policy.state_dict().items(), straight_model.policy.state_dict().values(), strict=True
+    ):
+        assert th.equal(resumed, straight_parameter), name
+    with np.load(killed / "evaluations.npz") as resumed, np.load(straight / "evaluations.npz") as uninterrupted:
+        for key in uninterrupted.files:
+            np.testing.assert_array_equal(resumed[key], uninterrupted[key], err_msg=key)
+    steps = [line.split(",") for line in (killed / "progress.csv").read_text().splitlines()]
+    column = steps[0].index("time/total_timesteps")
+    assert [int(row[column]) for row in steps[1:]] == [240, 320, 400, 480]
+
+
+def test_resume_of_sac_baselines_skips_finished_tasks(tmp_path):
+    config = tiny_config("sac200")
+
+    class CrashOnSecondTask(IterationCallback):
+        def _on_training_start(self) -> None:
+            if (self.model.logger.dir or "").endswith("task_01"):
+                raise KeyboardInterrupt("simulated kill")
+
+    straight = run(config, tmp_path / "straight", verbose=0)
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashOnSecondTask()])
+    killed = tmp_path / "killed" / "sac200" / "SocialRL-PointRobot-v0_1"
+    assert (killed / "tasks" / "task_00" / "result.npz").is_file()
+    assert not (killed / "evaluations.npz").exists()
+    resume(killed, verbose=0)
+    with np.load(killed / "evaluations.npz") as resumed, np.load(straight / "evaluations.npz") as uninterrupted:
+        np.testing.assert_array_equal(resumed["task_returns"], uninterrupted["task_returns"])
+
+
+def test_resume_of_a_finished_run_is_an_error(tmp_path):
+    run_dir = run(tiny_config("sac200"), tmp_path, verbose=0)
+    with pytest.raises(ConfigError, match="is finished"):
+        resume(run_dir, verbose=0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--algo", "ppo", "--env", ENV_ID], "Unknown algorithm 'ppo'; allowed: rbf_pearl, rbf_pearl_fp, pearl"),
+        (["--algo", "pearl", "--env", "SocialRL/Nope-v0"], "Unknown env id 'SocialRL/Nope-v0'"),
+        (["--algo", "pearl", "--env", ENV_ID, "--scale", "huge"], "Unknown scale 'huge'; allowed: cpu, paper"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "kl_lamda:0.1"], "Unknown key(s) 'kl_lamda'"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "policy_kwargs.nrbf:3"],
+            "'nrbf' in policy_kwargs",
+        ),
+        (["--algo", "sac", "--env", ENV_ID, "-params", "kl_lambda:0.1"], "Unknown key(s) 'kl_lambda'"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "seed:3"],
+            "'seed' cannot be set",
+        ),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "policy:MlpPolicy"], "Unknown policy 'MlpPolicy' for pearl"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "policy_kwargs.activation_fn:Relu"],
+            "activation_fn must name",
+        ),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "novalue"], "must look like key:value"),
+        (["--algo", "pearl", "--env", ENV_ID, "-n", "0"], "n_timesteps must be an integer >= 1, got 0"),
+        (["--algo", "pearl", "--env", ENV_ID, "--eval-posterior", "median"], "Unknown posterior 'median'"),
+        (["--algo", "pearl", "--env", "Pendulum-v1", "-n", "10"], "does not implement the task protocol"),
+        (["--algo", "pearl"], "--algo and --env are required"),
+        (["--resume", "somewhere", "--algo", "pearl"], "do not combine it with --algo"),
+        (["--resume", "no/such/run"], "is not a run folder"),
+        (["--algo", "pearl", "--env", ENV_ID, "-c", "missing.yml"], "missing.yml does not exist"),
+    ],
+)
+def test_bad_input_exits_with_a_message(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main([*argv, "-f", str(tmp_path), "-v", "0"])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir()), "no run folder for bad input"
+
+
+def test_the_paper_scale_is_selected(tmp_path):
+    config = resolve_config("rbf_pearl", "SocialRL/Racer-v0", scale="paper")
+    assert config.scale == "paper" and config.hyperparams["n_train_tasks"] == 100
+    assert resolve_config("rbf_pearl", "SocialRL/Racer-v0").hyperparams["n_train_tasks"] == 40
+
+
+def test_progress_bar(tmp_path, capsys):
+    assert train_cli(tmp_path, "vanilla_pearl", "--progress") == 0
+
+
+def test_env_kwargs_reach_the_env():
+    config = resolve_config("sac200", ENV_ID, overrides=parse_overrides([*TINY_SAC, "env_kwargs:{goal_range: 0.5}"]))
+    env = config.make_env()
+    assert isinstance(env, gym.Env) and env.unwrapped.goal_range == 0.5
