@@ -50,7 +50,9 @@ def meta_test_tasks(make_env: Callable[[], gym.Env], task_set: dict[str, Any]) -
     if first is None:
         return tasks
     if int(first) != first or not 1 <= first <= len(tasks):
-        raise ValueError(f"first_test_tasks must be null or an integer in [1, n_test_tasks={len(tasks)}], got {first!r}.")
+        raise ValueError(
+            f"first_test_tasks must be null or an integer in [1, n_test_tasks={len(tasks)}], got {first!r}."
+        )
     return tasks[: int(first)]
 
 

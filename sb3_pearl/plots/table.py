@@ -1,0 +1,139 @@
+"""The paper's final-performance table in Markdown, with rliable's IQM and its bootstrap confidence interval."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from sb3_pearl.plots.runs import (
+    PER_TASK_ALGOS,
+    Evaluations,
+    PlotError,
+    algo_name,
+    available_envs,
+    describe_available,
+    env_name,
+    load_env_runs,
+    sort_algos,
+)
+
+DEFAULT_BOOTSTRAP_REPS = 2000
+
+
+def final_scores(runs: Sequence[Evaluations]) -> np.ndarray:
+    """The score matrix ``[seeds, tasks]`` of the final evaluation, as rliable expects it."""
+    for run in runs:
+        if run.task_returns is None:
+            raise PlotError(f"{run.path / 'evaluations.npz'} has no 'task_returns' [evaluations, tasks, episodes].")
+    n_tasks = {run.path.name: run.task_returns.shape[1] for run in runs}  # type: ignore[union-attr]
+    if len(set(n_tasks.values())) != 1:
+        raise PlotError(f"The {runs[0].algo} runs evaluated different numbers of tasks: {n_tasks}.")
+    return np.stack([run.task_returns[-1] for run in runs])  # type: ignore[index]
+
+
+def iqm_intervals(
+    scores: dict[str, np.ndarray], reps: int = DEFAULT_BOOTSTRAP_REPS, seed: int = 0
+) -> dict[str, tuple[float, float, float]]:
+    """rliable's interquartile mean of each ``[seeds, tasks]`` matrix with its 95 % bootstrap CI.
+
+    The stratified bootstrap resamples seeds within each task. Returns ``{key: (iqm, low, high)}``.
+    """
+    try:
+        from rliable import library, metrics
+    except ImportError as error:  # rliable 1.2 needs arch < 8, which fails to import with pandas >= 3
+        raise PlotError(
+            f"The table needs rliable, which failed to import ({error}). Install it with `pip install rliable`; "
+            "with rliable 1.2 (arch 7) also `pip install 'pandas<3'`."
+        ) from error
+    with warnings.catch_warnings():
+        # rliable passes a RandomState to arch through an argument that arch deprecates; same numbers.
+        warnings.simplefilter("ignore", FutureWarning)
+        points, intervals = library.get_interval_estimates(
+            scores,
+            lambda matrix: np.array([metrics.aggregate_iqm(matrix)]),
+            reps=reps,
+            random_state=np.random.RandomState(seed),
+        )
+    return {key: (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0])) for key in scores}
+
+
+def column_decimals(values: Sequence[float]) -> int:
+    """Decimals for a column: 0 from |value| 100 on (like the paper), 1 from 10 on, else 2."""
+    largest = max(abs(value) for value in values)
+    return 0 if largest >= 100 else 1 if largest >= 10 else 2
+
+
+def format_cell(scores: np.ndarray, iqm: tuple[float, float, float], decimals: int, bold: bool) -> str:
+    """``mean ± std (IQM iqm [low, high])`` of a ``[seeds, tasks]`` matrix, the mean bold if it is the best."""
+    per_seed = scores.mean(axis=1)
+    mean = f"{per_seed.mean():.{decimals}f}"
+    iqm_text = ", ".join(f"{value:.{decimals}f}" for value in iqm[1:])
+    return f"{f'**{mean}**' if bold else mean} ± {per_seed.std():.{decimals}f} (IQM {iqm[0]:.{decimals}f} [{iqm_text}])"
+
+
+def table_envs(logdir: str | Path, envs: Sequence[str] | None) -> list[str]:
+    """The env ids of the table's columns: the requested ones, or every env with runs, in the paper's order."""
+    found = available_envs(logdir)
+    if not found:
+        raise PlotError(describe_available(logdir))
+    return list(found) if envs is None else list(envs)
+
+
+def column_cells(scores: dict[str, np.ndarray], reps: int, bootstrap_seed: int) -> dict[str, str]:
+    """The formatted cells of one environment's column, by algorithm, with the best mean in bold.
+
+    Full SAC is not ranked: it learns every test task from scratch with far more steps than the others.
+    """
+    intervals = iqm_intervals(scores, reps, bootstrap_seed)
+    means = {algo: float(matrix.mean()) for algo, matrix in scores.items()}
+    decimals = column_decimals(list(means.values()))
+    best = max((mean for algo, mean in means.items() if algo not in PER_TASK_ALGOS), default=math.nan)
+    return {
+        algo: format_cell(matrix, intervals[algo], decimals, means[algo] == best) for algo, matrix in scores.items()
+    }
+
+
+def seed_note(columns: dict[str, dict[str, np.ndarray]]) -> str:
+    """The note on seeds: one number if every cell has as many seeds, else the count of each cell."""
+    counts = {(algo, env_id): len(matrix) for env_id, scores in columns.items() for algo, matrix in scores.items()}
+    if len(set(counts.values())) == 1:
+        return f"Seeds per cell: {next(iter(counts.values()))}."
+    cells = [(algo, env_id) for algo in sort_algos([algo for algo, _ in counts]) for env_id in columns]
+    listed = ", ".join(f"{algo_name(a)} / {env_name(e)} {counts[a, e]}" for a, e in cells if (a, e) in counts)
+    return f"Seeds per cell: {listed}."
+
+
+def final_table(
+    logdir: str | Path,
+    envs: Sequence[str] | None = None,
+    reps: int = DEFAULT_BOOTSTRAP_REPS,
+    bootstrap_seed: int = 0,
+) -> str:
+    """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
+
+    A cell is the final meta-test return (mean over the test tasks) as mean ± std over seeds, then
+    rliable's IQM over seeds x tasks with its 95 % stratified-bootstrap CI. The best mean of each column
+    is bold, as in the paper; an algorithm without runs of an env has "n/a".
+    """
+    env_ids = table_envs(logdir, envs)
+    columns = {
+        env_id: {algo: final_scores(runs) for algo, runs in load_env_runs(logdir, env_id).items()} for env_id in env_ids
+    }
+    cells = {env_id: column_cells(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
+    rows = sort_algos([algo for scores in columns.values() for algo in scores])
+    header = ["Algorithm", *(env_name(env_id) for env_id in env_ids)]
+    lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
+    for algo in rows:
+        lines.append(f"| {algo_name(algo)} | {' | '.join(cells[env_id].get(algo, 'n/a') for env_id in env_ids)} |")
+    lines += [
+        "",
+        "Final meta-test return (mean over the test tasks) as mean ± std over seeds; IQM: rliable's interquartile "
+        f"mean over seeds x tasks with its 95 % stratified-bootstrap confidence interval ({reps} resamples). "
+        "Bold: the best mean of a column (full SAC, trained on each task from scratch, is not ranked). "
+        + seed_note(columns),
+    ]
+    return "\n".join(lines)
