@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
     parser.add_argument("-c", "--conf-file", help="hyperparameter file instead of hyperparams/<algo>.yml")
+    parser.add_argument(
+        "--precision", choices=["fp32", "bf16"], help="PEARL: precision of the gradient steps (the YAML key precision)"
+    )
     parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
     parser.add_argument("--progress", action="store_true", help="show a progress bar (tqdm and rich)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue a killed run from its folder")
@@ -67,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume is not None:
             given = [
                 name
-                for name in ("algo", "env", "n_timesteps", "eval_freq", "save_freq", "conf_file")
+                for name in ("algo", "env", "n_timesteps", "eval_freq", "save_freq", "conf_file", "precision")
                 if getattr(args, name) is not None
             ]
             if given or args.hyperparams:
@@ -79,12 +82,15 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.algo is None or args.env is None:
             raise ConfigError("--algo and --env are required (or --resume RUN_DIR).")
+        overrides = parse_overrides(args.hyperparams)
+        if args.precision is not None:
+            overrides["precision"] = args.precision
         config = resolve_config(
             args.algo,
             args.env,
             seed=args.seed,
             scale=args.scale,
-            overrides=parse_overrides(args.hyperparams),
+            overrides=overrides,
             conf_file=args.conf_file,
             n_timesteps=args.n_timesteps,
             eval_freq=args.eval_freq,

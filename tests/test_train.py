@@ -217,6 +217,7 @@ def test_resume_of_a_finished_run_is_an_error(tmp_path):
         (["--algo", "pearl", "--env", ENV_ID, "--eval-posterior", "median"], "Unknown posterior 'median'"),
         (["--algo", "pearl", "--env", "Pendulum-v1", "-n", "10"], "does not implement the task protocol"),
         (["--algo", "pearl"], "--algo and --env are required"),
+        (["--algo", "sac200", "--env", ENV_ID, "--precision", "bf16"], "Unknown key(s) 'precision'"),
         (["--resume", "somewhere", "--algo", "pearl"], "do not combine it with --algo"),
         (["--resume", "no/such/run"], "is not a run folder"),
         (["--algo", "pearl", "--env", ENV_ID, "-c", "missing.yml"], "missing.yml does not exist"),
@@ -228,6 +229,13 @@ def test_bad_input_exits_with_a_message(tmp_path, capsys, argv, message):
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
     assert not any(tmp_path.iterdir()), "no run folder for bad input"
+
+
+def test_precision_flag_reaches_pearl(tmp_path):
+    assert train_cli(tmp_path, "vanilla_pearl", "--precision", "bf16") == 0
+    run_dir = tmp_path / "vanilla_pearl" / "SocialRL-PointRobot-v0_1"
+    assert read_config(run_dir).hyperparams["precision"] == "bf16"
+    assert PEARL.load(run_dir / "model.zip").precision == "bf16"
 
 
 def test_the_paper_scale_is_selected(tmp_path):
