@@ -10,7 +10,7 @@ default:
     latent_transform: mlp
     net_arch: [128, 128, 128]
     encoder_net_arch: [128, 128, 128]
-  n_train_tasks: 40
+  n_train_tasks: 100            # 40 over-fit the racer: 67 on training tasks, random-level on test tasks
   n_test_tasks: 20
   task_seed: 0
   meta_batch_size: 8
@@ -31,8 +31,6 @@ default:
     policy_kwargs:
       net_arch: [300, 300, 300]
       encoder_net_arch: [200, 200, 200]
-    n_train_tasks: 100
-    n_test_tasks: 20
     meta_batch_size: 16
     batch_size: 256
     context_batch_size: 100
@@ -47,6 +45,7 @@ default:
 SocialRL/PointRobot-v0:
   n_timesteps: 90000
   latent_dim: 5
+  n_train_tasks: 40
   policy_kwargs:
     net_arch: [64, 64, 64]
     encoder_net_arch: [64, 64, 64]
@@ -58,6 +57,7 @@ SocialRL/PointRobot-v0:
   eval_freq: 10
   paper:
     n_timesteps: 300000
+    n_train_tasks: 100
     n_initial_steps: 200
     n_prior_steps: 100
     n_extra_posterior_steps: 100

@@ -8,7 +8,6 @@ default:
   policy: MlpPolicy
   policy_kwargs:
     net_arch: [128, 128, 128]
-  n_train_tasks: 40
   n_test_tasks: 20
   task_seed: 0
   first_test_tasks: 5
@@ -18,7 +17,6 @@ default:
   paper:
     policy_kwargs:
       net_arch: [300, 300, 300]
-    n_train_tasks: 100
     first_test_tasks: null
     batch_size: 256
     train_freq: 5             # PEARL: 2000 gradient steps per 5 x 1000 steps

@@ -1,14 +1,13 @@
 # SAC-200 (the paper's baseline): one SB3 SAC per meta-test task, trained on that task's first 200
 # environment steps with many gradient steps per step, then evaluated for one episode. n_timesteps is
-# per task. n_train_tasks, n_test_tasks and task_seed select PEARL's meta-test tasks (keep them equal to
-# the PEARL files'). gradient_steps is the "strongly increased" updates per observation: 10 at the cpu
+# per task. n_test_tasks and task_seed select PEARL's meta-test tasks (keep them equal to the PEARL
+# files'). gradient_steps is the "strongly increased" updates per observation: 10 at the cpu
 # scale, 20 at the paper scale (so 1,500 and 3,000 updates on 200 observations after learning_starts).
 default:
   policy: MlpPolicy
   policy_kwargs:
     net_arch: [128, 128, 128]
   n_timesteps: 200
-  n_train_tasks: 40
   n_test_tasks: 20
   task_seed: 0
   learning_starts: 50
@@ -19,7 +18,6 @@ default:
   paper:
     policy_kwargs:
       net_arch: [300, 300, 300]
-    n_train_tasks: 100
     batch_size: 256
     gradient_steps: 20
 

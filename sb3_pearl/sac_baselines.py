@@ -5,7 +5,7 @@
 - ``sac``: a long budget per task with PEARL's gradient steps per environment step, evaluated every
   ``eval_freq`` steps; the paper's "SAC needs more than 100x the environment steps" figure.
 
-The tasks are PEARL's meta-test tasks (same ``n_train_tasks``, ``n_test_tasks`` and ``task_seed``), and
+The tasks are PEARL's meta-test tasks (same ``n_test_tasks`` and ``task_seed``), and
 each evaluation episode starts from the state PEARL's meta-test uses (seed ``EVAL_SEED + task index``).
 Every task writes ``tasks/task_<i>/result.npz`` when it is done; a resumed run skips those tasks and
 restarts an interrupted one. When all tasks are done, ``evaluations.npz`` collects them in
@@ -29,23 +29,24 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pearl.run_logger import make_run_logger
-from sb3_pearl.tasks import sample_task_sets
+from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
 
 EVAL_SEED = 0
-TASK_SET_KEYS = ("n_train_tasks", "n_test_tasks", "task_seed", "first_test_tasks")
-TASK_SET_DEFAULTS = {"n_train_tasks": 100, "n_test_tasks": 20, "task_seed": 0, "first_test_tasks": None}
+TASK_SET_KEYS = ("n_test_tasks", "task_seed", "first_test_tasks")
+TASK_SET_DEFAULTS = {"n_test_tasks": 20, "task_seed": 0, "first_test_tasks": None}
 RESULT_FILE = "result.npz"
 
 
 def meta_test_tasks(make_env: Callable[[], gym.Env], task_set: dict[str, Any]) -> list:
-    """PEARL's meta-test tasks for ``n_train_tasks``, ``n_test_tasks`` and ``task_seed`` (the first
-    ``first_test_tasks`` of them, if that is not None)."""
+    """PEARL's meta-test tasks for ``n_test_tasks`` and ``task_seed`` (they do not depend on the training
+    tasks), or the first ``first_test_tasks`` of them if that is not None."""
     settings = {**TASK_SET_DEFAULTS, **task_set}
-    vec_env = DummyVecEnv([make_env])
+    env = make_env()
     try:
-        tasks = sample_task_sets(vec_env, settings["n_train_tasks"], settings["n_test_tasks"], settings["task_seed"])[1]
+        check_task_protocol(env)
+        tasks = list(env.unwrapped.sample_tasks(settings["n_test_tasks"], derive_task_seeds(settings["task_seed"])[1]))
     finally:
-        vec_env.close()
+        env.close()
     first = settings["first_test_tasks"]
     if first is None:
         return tasks
@@ -127,8 +128,8 @@ def train_sac_baseline(
 ) -> None:
     """Run ``sac200`` or ``sac`` on every meta-test task, skipping tasks finished by an earlier attempt.
 
-    :param hyperparams: SAC's constructor arguments plus ``n_train_tasks``, ``n_test_tasks``,
-        ``task_seed`` (which select PEARL's meta-test tasks) and ``first_test_tasks`` (run only the first k).
+    :param hyperparams: SAC's constructor arguments plus ``n_test_tasks`` and ``task_seed`` (which select
+        PEARL's meta-test tasks) and ``first_test_tasks`` (run only the first k).
     :param n_timesteps: environment steps per task.
     :param eval_freq: ``sac``: environment steps between evaluations (``sac200`` evaluates once at the end).
     """

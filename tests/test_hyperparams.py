@@ -124,7 +124,7 @@ def test_sac_baselines_use_pearls_test_tasks(algo, scale):
     for env_id in ENV_IDS:
         pearl = resolve_config("rbf_pearl", env_id, scale=scale).hyperparams
         sac = resolve_config(algo, env_id, scale=scale).hyperparams
-        for key in ("n_train_tasks", "n_test_tasks", "task_seed"):
+        for key in ("n_test_tasks", "task_seed"):
             assert sac[key] == pearl[key], (env_id, key)
 
 

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-TINY_SAC200 = ["n_train_tasks:4", "n_test_tasks:2", "learning_starts:20", "batch_size:8", "policy_kwargs.net_arch:[16]"]
+TINY_SAC200 = ["n_test_tasks:2", "learning_starts:20", "batch_size:8", "policy_kwargs.net_arch:[16]"]
 
 
 def sweep(*args: str, cwd: pathlib.Path) -> subprocess.CompletedProcess:

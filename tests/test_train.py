@@ -37,7 +37,6 @@ TINY_PEARL = [
     "policy_kwargs.encoder_net_arch:[16]",
 ]
 TINY_SAC = [
-    "n_train_tasks:4",
     "n_test_tasks:2",
     "learning_starts:20",
     "batch_size:8",
@@ -240,8 +239,8 @@ def test_precision_flag_reaches_pearl(tmp_path):
 
 def test_the_paper_scale_is_selected(tmp_path):
     config = resolve_config("rbf_pearl", "SocialRL/Racer-v0", scale="paper")
-    assert config.scale == "paper" and config.hyperparams["n_train_tasks"] == 100
-    assert resolve_config("rbf_pearl", "SocialRL/Racer-v0").hyperparams["n_train_tasks"] == 40
+    assert config.scale == "paper" and config.hyperparams["policy_kwargs"]["net_arch"] == [300, 300, 300]
+    assert resolve_config("rbf_pearl", "SocialRL/Racer-v0").hyperparams["policy_kwargs"]["net_arch"] == [128] * 3
 
 
 def test_progress_bar(tmp_path, capsys):
