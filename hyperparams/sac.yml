@@ -11,6 +11,7 @@ default:
   n_test_tasks: 20
   task_seed: 0
   first_test_tasks: 5
+  buffer_size: 200000           # the longest paper-scale budget per task; SB3's default is 1e6
   learning_starts: 1000
   batch_size: 128
   learning_rate: 0.0003

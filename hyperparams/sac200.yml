@@ -8,6 +8,7 @@ default:
   policy_kwargs:
     net_arch: [128, 128, 128]
   n_timesteps: 200
+  buffer_size: 200              # every observation fits; SB3's default of 1e6 rows would be reserved per task
   n_test_tasks: 20
   task_seed: 0
   learning_starts: 50

@@ -251,3 +251,21 @@ def test_env_kwargs_reach_the_env():
     config = resolve_config("sac200", ENV_ID, overrides=parse_overrides([*TINY_SAC, "env_kwargs:{goal_range: 0.5}"]))
     env = config.make_env()
     assert isinstance(env, gym.Env) and env.unwrapped.goal_range == 0.5
+
+
+def test_plots_render_from_tiny_train_runs(tmp_path):
+    from sb3_pearl import plots
+
+    for algo, seed in (("rbf_pearl", "0"), ("rbf_pearl", "1"), ("sac200", "0"), ("sac", "0")):
+        assert train_cli(tmp_path, algo, "--seed", seed) == 0
+    curves = plots.curves_figure(tmp_path, ENV_ID)
+    labels = [line.get_label() for line in curves.axes[0].get_lines()]
+    assert labels == ["RBF-PEARL (n=2)", "SAC-200 (n=1)"]
+    assert plots.sac_figure(tmp_path, ENV_ID).axes
+    table = plots.final_table(tmp_path, reps=50)
+    assert "| RBF-PEARL |" in table and "| SAC-200 |" in table and "| SAC |" in table
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    collapse = plots.collapse_figure([run_dir])
+    assert len(collapse.axes[0].get_lines()) == 2  # latent_dim 2: one KL line per dimension
+    assert len(plots.rbf_figure(run_dir).axes[0].get_lines()) >= DEFAULT_N_RBF
+    assert plots.latents_figure(run_dir).axes
