@@ -2,7 +2,9 @@
 
 Each run folder's final ``model.zip`` is adapted on its meta-test tasks (200 exploration steps with z
 from the prior, the same seeds as the run's own meta-tests) and evaluated for one episode with each
-estimate. Writes a JSON file with the per-run returns and prints a Markdown table.
+estimate; the same protocol on the first 20 training tasks (product estimate) measures how much of the
+return carries over from the training tasks to held-out ones. Writes a JSON file with the per-run
+returns and prints a Markdown table.
 
     python experiments/posterior_estimates.py RUN_DIR [RUN_DIR ...] --out results/posteriors.json
 """
@@ -29,6 +31,10 @@ def evaluate_run(run_dir: pathlib.Path) -> dict:
             model, config.make_env(), model.test_tasks, config.n_explore_steps, posterior=posterior, seed=EVAL_SEED
         )
         returns[posterior] = float(task_returns.mean())
+    train_returns, _ = evaluate_meta(
+        model, config.make_env(), model.train_tasks[:20], config.n_explore_steps, posterior="product", seed=EVAL_SEED
+    )
+    returns["train_tasks_product"] = float(train_returns.mean())
     return {"algo": config.algo, "env_id": config.env_id, "seed": config.seed, "steps": model.num_timesteps, **returns}
 
 
@@ -40,10 +46,13 @@ def main() -> None:
     results = {str(run_dir): evaluate_run(run_dir) for run_dir in args.run_dirs}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
-    print("| run | algo | steps | z = mean of means (paper) | z = product mean (PEARL) |")
-    print("|---|---|---|---|---|")
+    print("| run | algo | steps | test, z = mean of means (paper) | test, z = product mean | train, product |")
+    print("|---|---|---|---|---|---|")
     for run_dir, result in results.items():
-        print(f"| {run_dir} | {result['algo']} | {result['steps']} | {result['mean']:.2f} | {result['product']:.2f} |")
+        print(
+            f"| {run_dir} | {result['algo']} | {result['steps']} | {result['mean']:.2f} | {result['product']:.2f} "
+            f"| {result['train_tasks_product']:.2f} |"
+        )
 
 
 if __name__ == "__main__":

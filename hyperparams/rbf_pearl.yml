@@ -11,7 +11,7 @@ default:
     rbf_range: [-4.0, 4.0]        # kl_lambda 0.01 spreads z to about +-3.7 (point-robot learning check)
     net_arch: [128, 128, 128]
     encoder_net_arch: [128, 128, 128]
-  n_train_tasks: 100            # 40 over-fit the racer: 67 on training tasks, random-level on test tasks
+  n_train_tasks: 100            # 40 over-fit the racer: 66 on training tasks, random level (49) on test tasks
   n_test_tasks: 20
   task_seed: 0
   meta_batch_size: 8
@@ -76,22 +76,26 @@ SocialRL/Racer-v0:
 SocialRL/GazeControl-v0:
   n_timesteps: 150000
   latent_dim: 3
-  n_initial_steps: 1000
+  n_initial_steps: 400          # 100 tasks x 1000 would spend 100,000 of the 150,000 steps before training
   n_prior_steps: 400
   n_extra_posterior_steps: 600
   eval_freq: 3
   paper:
     n_timesteps: 1600000
+    n_initial_steps: 2000
+    eval_freq: 10
 
 SocialRL/GazeControlNonLinear-v0:
   n_timesteps: 150000
   latent_dim: 3
-  n_initial_steps: 1000
+  n_initial_steps: 400          # 100 tasks x 1000 would spend 100,000 of the 150,000 steps before training
   n_prior_steps: 400
   n_extra_posterior_steps: 600
   eval_freq: 3
   paper:
     n_timesteps: 1800000
+    n_initial_steps: 2000
+    eval_freq: 10
 
 SocialRL/SocialNavigation-v0:
   n_timesteps: 250000

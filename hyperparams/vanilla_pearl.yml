@@ -10,7 +10,7 @@ default:
     latent_transform: identity
     net_arch: [128, 128, 128]
     encoder_net_arch: [128, 128, 128]
-  n_train_tasks: 100            # 40 over-fit the racer: 67 on training tasks, random-level on test tasks
+  n_train_tasks: 100            # 40 over-fit the racer: 66 on training tasks, random level (49) on test tasks
   n_test_tasks: 20
   task_seed: 0
   meta_batch_size: 8
@@ -74,22 +74,26 @@ SocialRL/Racer-v0:
 SocialRL/GazeControl-v0:
   n_timesteps: 150000
   latent_dim: 3
-  n_initial_steps: 1000
+  n_initial_steps: 400          # 100 tasks x 1000 would spend 100,000 of the 150,000 steps before training
   n_prior_steps: 400
   n_extra_posterior_steps: 600
   eval_freq: 3
   paper:
     n_timesteps: 1600000
+    n_initial_steps: 2000
+    eval_freq: 10
 
 SocialRL/GazeControlNonLinear-v0:
   n_timesteps: 150000
   latent_dim: 3
-  n_initial_steps: 1000
+  n_initial_steps: 400          # 100 tasks x 1000 would spend 100,000 of the 150,000 steps before training
   n_prior_steps: 400
   n_extra_posterior_steps: 600
   eval_freq: 3
   paper:
     n_timesteps: 1800000
+    n_initial_steps: 2000
+    eval_freq: 10
 
 SocialRL/SocialNavigation-v0:
   n_timesteps: 250000

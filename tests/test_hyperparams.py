@@ -18,6 +18,18 @@ PAPER_SETTINGS = {
     "SocialRL/SocialNavigation-v0": (5, 5, 6_000_000),
     "SocialRL/Racer-v0": (3, 9, 1_100_000),
 }
+PEARL_CODE_DEFAULTS = {
+    "meta_batch_size": 16,
+    "batch_size": 256,
+    "context_batch_size": 100,
+    "kl_lambda": 0.1,
+    "n_initial_steps": 2000,
+    "n_tasks_per_iteration": 5,
+    "n_prior_steps": 400,
+    "n_posterior_steps": 0,
+    "n_extra_posterior_steps": 600,
+    "gradient_steps": 2000,
+}
 # What distinguishes the four PEARL variants; everything else must be identical.
 VARIANT_KEYS = {"policy"}
 VARIANT_POLICY_KWARGS = {"latent_transform", "rbf_trainable", "rbf_range", "n_rbf"}
@@ -105,6 +117,10 @@ def test_paper_scale_matches_the_paper(env_id):
     assert (hyperparams["n_train_tasks"], hyperparams["n_test_tasks"]) == (100, 20)
     assert hyperparams["policy_kwargs"]["net_arch"] == [300, 300, 300]
     assert hyperparams["policy_kwargs"]["encoder_net_arch"] == [200, 200, 200]
+    # The original PEARL code's defaults where the paper is silent; an env's cpu-scale entry must not leak
+    # into the paper scale (its cpu keys sit above default.paper in the layering).
+    for key, value in PEARL_CODE_DEFAULTS.items():
+        assert hyperparams[key] == value, key
 
 
 @pytest.mark.parametrize("scale", ["cpu", "paper"])
