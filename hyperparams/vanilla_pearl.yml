@@ -13,6 +13,7 @@ default:
   n_train_tasks: 100            # 40 over-fit the racer: 66 on training tasks, random level (49) on test tasks
   n_test_tasks: 20
   task_seed: 0
+  buffer_size: 10000             # per task; a cpu-scale run collects far fewer steps per task
   meta_batch_size: 8
   batch_size: 128
   context_batch_size: 64
@@ -28,6 +29,7 @@ default:
   gradient_steps: 500
   eval_freq: 5
   paper:
+    buffer_size: 100000
     policy_kwargs:
       net_arch: [300, 300, 300]
       encoder_net_arch: [200, 200, 200]
@@ -82,6 +84,7 @@ SocialRL/GazeControl-v0:
     n_timesteps: 1600000
     n_initial_steps: 2000
     eval_freq: 10
+    buffer_size: 20000           # 100 tasks x 20,000 x 996 features = 8 GB; a task collects about 18,000
 
 SocialRL/GazeControlNonLinear-v0:
   n_timesteps: 150000
@@ -94,6 +97,7 @@ SocialRL/GazeControlNonLinear-v0:
     n_timesteps: 1800000
     n_initial_steps: 2000
     eval_freq: 10
+    buffer_size: 20000           # 100 tasks x 20,000 x 996 features = 8 GB; a task collects about 18,000
 
 SocialRL/SocialNavigation-v0:
   n_timesteps: 250000

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pathlib
 
+import numpy as np
 import pytest
 import yaml
 
@@ -146,3 +147,14 @@ def test_sac_baselines_use_pearls_test_tasks(algo, scale):
 
 def test_files_are_the_documented_ones():
     assert sorted(path.stem for path in pathlib.Path(HYPERPARAMS_DIR).glob("*.yml")) == sorted(ALGORITHMS)
+
+
+@pytest.mark.parametrize(("scale", "limit_gb"), [("cpu", 6.0), ("paper", 12.0)])
+def test_replay_buffers_fit_in_memory(scale, limit_gb):
+    """The per-task rings are allocated up front: tasks x buffer_size x obs_dim floats."""
+    for env_id in ENV_IDS:
+        config = resolve_config("rbf_pearl", env_id, scale=scale)
+        obs_dim = int(np.prod(config.make_env().observation_space.shape))
+        hyperparams = config.hyperparams
+        gigabytes = hyperparams["n_train_tasks"] * hyperparams["buffer_size"] * obs_dim * 4 / 1e9
+        assert gigabytes <= limit_gb, (env_id, gigabytes)
