@@ -269,3 +269,13 @@ def test_plots_render_from_tiny_train_runs(tmp_path):
     assert len(collapse.axes[0].get_lines()) == 2  # latent_dim 2: one KL line per dimension
     assert len(plots.rbf_figure(run_dir).axes[0].get_lines()) >= DEFAULT_N_RBF
     assert plots.latents_figure(run_dir).axes
+
+
+def test_sac_baselines_meet_pearls_meta_test_tasks():
+    from sb3_pearl.sac_baselines import meta_test_tasks
+
+    pearl = PEARL("ContextPolicy", gym.make(ENV_ID), n_train_tasks=4, n_test_tasks=3, task_seed=7, meta_batch_size=2)
+    tasks = meta_test_tasks(lambda: gym.make(ENV_ID), {"n_test_tasks": 3, "task_seed": 7})
+    np.testing.assert_array_equal(np.stack(tasks), np.stack(pearl.test_tasks))
+    first = meta_test_tasks(lambda: gym.make(ENV_ID), {"n_test_tasks": 3, "task_seed": 7, "first_test_tasks": 2})
+    np.testing.assert_array_equal(np.stack(first), np.stack(pearl.test_tasks[:2]))
