@@ -178,7 +178,8 @@ def resolve_config(
 ) -> RunConfig:
     """A run's configuration from ``hyperparams/<algo>.yml`` (or ``conf_file``), the scale and overrides.
 
-    :raises ConfigError: for an unknown algorithm, env id, scale, key, policy or policy argument.
+    :raises ConfigError: for an unknown algorithm, env id, scale, key, policy or policy argument, an env
+        without the task protocol, or values the algorithm's constructor rejects.
     """
     check_algo(algo)
     check_env_id(env_id)
