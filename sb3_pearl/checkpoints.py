@@ -92,7 +92,7 @@ def load_rng_states(folder: str | pathlib.Path) -> dict[str, Any]:
         return pickle.load(file)
 
 
-class CheckpointCallback(IterationCallback):
+class ResumableCheckpointCallback(IterationCallback):
     """Checkpoint every ``save_freq`` iterations; on a resumed run, restore the random states first.
 
     :param folder: the checkpoint folder (replaced whole at every checkpoint).

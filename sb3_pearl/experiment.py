@@ -31,7 +31,7 @@ from sb3_pearl.checkpoints import (
     BUFFER_FILE,
     CHECKPOINT_DIR,
     MODEL_FILE,
-    CheckpointCallback,
+    ResumableCheckpointCallback,
     find_checkpoint,
     load_rng_states,
 )
@@ -39,7 +39,7 @@ from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plai
 from sb3_pearl.pearl import PEARL, ContextPolicy
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
-from sb3_pearl.sac_baselines import TASK_SET_DEFAULTS, meta_test_tasks, train_sac_baseline
+from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
 from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
 
 PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
@@ -48,7 +48,6 @@ ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS)
 HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
 CONFIG_FILE = "config.yml"
 EVALUATIONS_FILE = "evaluations.npz"
-EVAL_SEED = 0
 # Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
 SET_BY_TRAIN_PY = {
     "env": "the env comes from --env",
@@ -246,8 +245,9 @@ def check_constructible(config: RunConfig) -> None:
             PEARL(env=env, _init_setup_model=False, **kwargs)
         else:
             check_task_protocol(env)
-            SAC(env=env, _init_setup_model=False, **{k: v for k, v in kwargs.items() if k not in TASK_SET_DEFAULTS})
-            meta_test_tasks(config.make_env, {key: kwargs[key] for key in TASK_SET_DEFAULTS if key in kwargs})
+            sac_kwargs, task_set = split_task_set(kwargs)
+            SAC(env=env, _init_setup_model=False, **sac_kwargs)
+            meta_test_tasks(config.make_env, task_set)
     except TaskProtocolError as error:
         raise ConfigError(f"{config.env_id}: {error}") from error
     except (ValueError, TypeError, AssertionError) as error:
@@ -394,7 +394,7 @@ def train_pearl(
     if checkpoint is not None:
         evaluation.continue_from(str(run_dir / EVALUATIONS_FILE), model.num_timesteps)
         truncate_progress(run_dir / PROGRESS_FILE, model.num_timesteps)
-    saver = CheckpointCallback(run_dir / CHECKPOINT_DIR, config.save_freq, rng_states)
+    saver = ResumableCheckpointCallback(run_dir / CHECKPOINT_DIR, config.save_freq, rng_states)
     remaining = config.n_timesteps - model.num_timesteps
     if remaining > 0:
         model.learn(

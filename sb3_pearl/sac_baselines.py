@@ -31,10 +31,18 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from sb3_pearl.run_logger import make_run_logger
 from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
 
+# Seed of the meta-test episodes (task i: EVAL_SEED + i), shared with PEARL's meta-tests in train.py.
 EVAL_SEED = 0
-TASK_SET_KEYS = ("n_test_tasks", "task_seed", "first_test_tasks")
+# The runner's own keys, which select PEARL's meta-test tasks, with their defaults.
 TASK_SET_DEFAULTS = {"n_test_tasks": 20, "task_seed": 0, "first_test_tasks": None}
 RESULT_FILE = "result.npz"
+
+
+def split_task_set(hyperparams: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(SAC's constructor arguments, the task-set keys)`` of a SAC baseline's hyperparameters."""
+    sac_kwargs = {key: value for key, value in hyperparams.items() if key not in TASK_SET_DEFAULTS}
+    task_set = {key: value for key, value in hyperparams.items() if key in TASK_SET_DEFAULTS}
+    return sac_kwargs, task_set
 
 
 def meta_test_tasks(make_env: Callable[[], gym.Env], task_set: dict[str, Any]) -> list:
@@ -135,8 +143,8 @@ def train_sac_baseline(
     """
     if algo not in ("sac200", "sac"):
         raise ValueError(f"Unknown SAC baseline {algo!r}; allowed: sac200, sac.")
-    sac_kwargs = {key: value for key, value in hyperparams.items() if key not in TASK_SET_KEYS}
-    tasks = meta_test_tasks(make_env, {key: hyperparams[key] for key in TASK_SET_KEYS if key in hyperparams})
+    sac_kwargs, task_set = split_task_set(hyperparams)
+    tasks = meta_test_tasks(make_env, task_set)
     logger: Logger = make_run_logger(run_dir, verbose=verbose)
     results = []
     for index, task in enumerate(tasks):
