@@ -8,6 +8,11 @@ total, ``--cpus-per-run`` each); with ``--address`` the same command submits to 
 whose nodes must see the same ``--log-folder`` (shared storage). Every configuration is resolved (and
 every bad value reported) before anything starts; the runs land in the usual run folders
 ``LOGDIR/<algo>/<env slug>_<n>/``. Ray is an optional extra: ``pip install -e ".[sweep]"``.
+
+A grid too long for one sitting is run again with ``--continue``: every cell whose exact configuration
+already has a finished run folder is skipped, an unfinished one (killed, say, at the end of a session) is
+resumed from its checkpoint, and only missing cells start. Do not continue a grid while another process
+still trains some of its cells: their folders look unfinished and would be resumed twice.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import itertools
 import sys
 from typing import Any
 
-from sb3_pearl.experiment import ALGORITHMS, RunConfig, resolve_config, run
+from sb3_pearl.experiment import ALGORITHMS, RunConfig, resolve_config, run, run_or_continue
 from sb3_pearl.hyperparams import SCALES, ConfigError, parse_overrides
 
 
@@ -35,15 +40,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--address", help="Ray cluster address (default: start Ray locally)")
     parser.add_argument("--num-cpus", type=int, help="local Ray: CPUs to use (default: all)")
     parser.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default 1)")
+    parser.add_argument(
+        "--continue",
+        dest="continue_grid",
+        action="store_true",
+        help="skip cells with a finished run folder, resume unfinished ones, start the rest",
+    )
     return parser
 
 
-def train_one(config: RunConfig, log_folder: str, command: list[str], n_threads: int) -> str:
-    """One run of the grid, in a Ray worker; returns its run folder."""
+def train_one(config: RunConfig, log_folder: str, command: list[str], n_threads: int, continue_grid: bool) -> str:
+    """One cell of the grid, in a Ray worker; returns its run folder and, with ``continue_grid``, what was
+    done (started, resumed or skipped)."""
     import torch as th
 
     th.set_num_threads(n_threads)
-    return str(run(config, log_folder, command=command, verbose=0))
+    if not continue_grid:
+        return str(run(config, log_folder, command=command, verbose=0))
+    run_dir, action = run_or_continue(config, log_folder, command=command, verbose=0)
+    return f"{run_dir} ({action})"
 
 
 def run_grid(configs: list[RunConfig], log_folder: str, command: list[str], args: argparse.Namespace) -> list[Any]:
@@ -56,7 +71,10 @@ def run_grid(configs: list[RunConfig], log_folder: str, command: list[str], args
     ray.init(**init_kwargs)
     try:
         remote = ray.remote(num_cpus=args.cpus_per_run, max_retries=0)(train_one)
-        pending = {remote.remote(config, log_folder, command, args.cpus_per_run): config for config in configs}
+        pending = {
+            remote.remote(config, log_folder, command, args.cpus_per_run, args.continue_grid): config
+            for config in configs
+        }
         outcomes: dict[Any, Any] = {}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)

@@ -299,6 +299,38 @@ def new_run_dir(log_folder: str | pathlib.Path, algo: str, env_id: str) -> pathl
             number += 1
 
 
+def same_config(a: RunConfig, b: RunConfig) -> bool:
+    """Whether two configurations describe the same run (compared as the plain data config.yml holds)."""
+    return plain(dataclasses.asdict(a)) == plain(dataclasses.asdict(b))
+
+
+def find_run(log_folder: str | pathlib.Path, config: RunConfig) -> pathlib.Path | None:
+    """The run folder under ``log_folder`` whose ``config.yml`` holds exactly ``config``, or None.
+
+    If several hold it (the same run started twice), the finished one with the lowest number wins, else
+    the lowest number: a grid continued from here then completes the earliest attempt.
+    """
+    parent = pathlib.Path(log_folder) / config.algo
+    prefix = f"{env_slug(config.env_id)}_"
+    candidates = sorted(
+        (path for path in parent.glob(f"{prefix}*") if path.name[len(prefix) :].isdigit()),
+        key=lambda path: int(path.name[len(prefix) :]),
+    )
+    matches = [path for path in candidates if (path / CONFIG_FILE).is_file() and same_config(read_config(path), config)]
+    finished = [path for path in matches if is_finished(path, config)]
+    return (finished or matches or [None])[0]
+
+
+def is_finished(run_dir: pathlib.Path, config: RunConfig) -> bool:
+    """Whether the run in ``run_dir`` has its final file (PEARL: the model; SAC baselines: the evaluations)."""
+    return (run_dir / final_file(config)).is_file()
+
+
+def final_file(config: RunConfig) -> str:
+    """The file a run writes last, whose presence marks it finished."""
+    return MODEL_FILE if config.algo in PEARL_ALGORITHMS else EVALUATIONS_FILE
+
+
 def package_versions() -> dict[str, str]:
     """Versions of what the results depend on."""
     return {
@@ -433,7 +465,23 @@ def resume(
     """Continue a killed run from its folder: the latest checkpoint (PEARL) or the unfinished tasks (SAC)."""
     run_dir = pathlib.Path(run_dir)
     config = read_config(run_dir)
-    final_file = MODEL_FILE if config.algo in PEARL_ALGORITHMS else EVALUATIONS_FILE
-    if (run_dir / final_file).is_file():
-        raise ConfigError(f"{run_dir} is finished (it has its final {final_file}); nothing to resume.")
+    if is_finished(run_dir, config):
+        raise ConfigError(f"{run_dir} is finished (it has its final {final_file(config)}); nothing to resume.")
     return train(config, run_dir, progress=progress, verbose=verbose, callbacks=callbacks, resume=True)
+
+
+def run_or_continue(
+    config: RunConfig,
+    log_folder: str | pathlib.Path,
+    command: Sequence[str] = (),
+    verbose: int = 1,
+) -> tuple[pathlib.Path, str]:
+    """Make sure the run ``config`` exists finished under ``log_folder``: skip it if a finished folder
+    holds it, resume an unfinished one, otherwise start it. Returns ``(run folder, "skipped" |
+    "resumed" | "started")``; what ``sweep.py --continue`` does per grid cell."""
+    run_dir = find_run(log_folder, config)
+    if run_dir is None:
+        return run(config, log_folder, command=command, verbose=verbose), "started"
+    if is_finished(run_dir, config):
+        return run_dir, "skipped"
+    return resume(run_dir, verbose=verbose), "resumed"

@@ -39,6 +39,19 @@ def test_two_run_grid_runs_locally(tmp_path):
     assert seeds == {0, 1}
 
 
+def test_continued_grid_runs_only_the_missing_cells(tmp_path):
+    pytest.importorskip("ray")
+    grid = ["--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "-f", "logs", "-n", "40", "--num-cpus", "2"]
+    params = ["-params", *TINY_SAC200, "gradient_steps:1"]
+    first = sweep(*grid, "--seeds", "0", *params, cwd=tmp_path)
+    assert first.returncode == 0, first.stdout + first.stderr
+    continued = sweep(*grid, "--seeds", "0", "1", "--continue", *params, cwd=tmp_path)
+    assert continued.returncode == 0, continued.stdout + continued.stderr
+    assert "seed 0 -> logs/sac200/SocialRL-PointRobot-v0_1 (skipped)" in continued.stdout
+    assert "seed 1 -> logs/sac200/SocialRL-PointRobot-v0_2 (started)" in continued.stdout
+    assert len(list((tmp_path / "logs" / "sac200").iterdir())) == 2
+
+
 def test_bad_grid_fails_before_anything_runs(tmp_path):
     result = sweep("--algos", "sac200", "ppo", "--envs", "SocialRL/PointRobot-v0", "-f", "logs", cwd=tmp_path)
     assert result.returncode == 2

@@ -12,7 +12,16 @@ import torch as th
 import yaml
 
 from sb3_pearl import PEARL, IterationCallback
-from sb3_pearl.experiment import ALGORITHMS, PEARL_ALGORITHMS, read_config, resolve_config, resume, run
+from sb3_pearl.experiment import (
+    ALGORITHMS,
+    PEARL_ALGORITHMS,
+    find_run,
+    read_config,
+    resolve_config,
+    resume,
+    run,
+    run_or_continue,
+)
 from sb3_pearl.hyperparams import ConfigError, parse_overrides
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF
 
@@ -188,6 +197,24 @@ def test_resume_of_a_finished_run_is_an_error(tmp_path):
     run_dir = run(tiny_config("sac200"), tmp_path, verbose=0)
     with pytest.raises(ConfigError, match="is finished"):
         resume(run_dir, verbose=0)
+
+
+def test_continue_skips_finished_runs_resumes_killed_ones_and_starts_missing_ones(tmp_path):
+    config = tiny_config("rbf_pearl", save_freq=1)
+    other_seed = tiny_config("rbf_pearl", save_freq=1, seed=1)
+    assert find_run(tmp_path, config) is None
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterIteration(3)])
+    killed = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    assert find_run(tmp_path, config) == killed
+    assert find_run(tmp_path, other_seed) is None  # another seed is another run
+
+    assert run_or_continue(config, tmp_path, verbose=0) == (killed, "resumed")
+    assert PEARL.load(killed / "model.zip").num_timesteps == config.n_timesteps
+    assert run_or_continue(config, tmp_path, verbose=0) == (killed, "skipped")
+    started, action = run_or_continue(other_seed, tmp_path, verbose=0)
+    assert (started.name, action) == ("SocialRL-PointRobot-v0_2", "started")
+    assert sorted(path.name for path in (tmp_path / "rbf_pearl").iterdir()) == [killed.name, started.name]
 
 
 @pytest.mark.parametrize(
