@@ -563,6 +563,41 @@ class GazeControlNonLinearEnv(_GazeControlBase):
             "sigmoid": self._task["sigmoid"].copy(),
         }
 
+    @property
+    def task_encoding_size(self) -> int:
+        """Length of :meth:`encode_task` (121 with the default ranges)."""
+        layers, width, inputs = self.hidden_layers_range[1], self.hidden_units_range[1], len(COMPONENT_NAMES)
+        hidden = (inputs + 1) * width + (layers - 1) * (width + 1) * width
+        return hidden + (width + 1) + 2 * layers
+
+    def encode_task(self, task: dict[str, Any]) -> np.ndarray:
+        """The task as a fixed-length vector for an oracle policy: the MLP zero-padded to the largest one.
+
+        The hidden layers fill the first of ``hidden_layers_range[1]`` slots, each a (weights, biases)
+        block padded to ``hidden_units_range[1]`` units (an unused slot is all zeros); then the output
+        layer, padded the same way; then per slot a "used" flag and a "sigmoid" flag.
+        """
+        n_slots, width = self.hidden_layers_range[1], self.hidden_units_range[1]
+        weights, biases = task["weights"], task["biases"]
+        n_hidden = len(weights) - 1
+        blocks = []
+        for slot in range(n_slots):
+            inputs = len(COMPONENT_NAMES) if slot == 0 else width
+            block = np.zeros((inputs + 1, width))
+            if slot < n_hidden:
+                w, b = np.asarray(weights[slot]), np.asarray(biases[slot])
+                block[: w.shape[0], : w.shape[1]] = w
+                block[inputs, : b.shape[0]] = b
+            blocks.append(block.reshape(-1))
+        output = np.zeros(width + 1)
+        w_out = np.asarray(weights[-1]).reshape(-1)
+        output[: w_out.shape[0]] = w_out
+        output[width] = np.asarray(biases[-1]).reshape(-1)[0]
+        flags = np.zeros((n_slots, 2))
+        flags[:n_hidden, 0] = 1
+        flags[:n_hidden, 1] = np.asarray(task["sigmoid"], dtype=float)
+        return np.concatenate([*blocks, output, flags.reshape(-1)]).astype(np.float32)
+
     def combine(self, components: dict[str, float]) -> float:
         hidden = np.array([components["vis"], components["aud"], components["mov"]])
         layers = list(zip(self._task["weights"], self._task["biases"], strict=True))

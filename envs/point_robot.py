@@ -76,6 +76,12 @@ class PointRobotEnv(gym.Env):
         """Return a copy of the current goal."""
         return self._goal.copy()
 
+    task_encoding_size = 2
+
+    def encode_task(self, task: np.ndarray) -> np.ndarray:
+        """The task as a fixed-length vector for an oracle policy: the goal (x, y)."""
+        return np.asarray(task, dtype=np.float32).reshape(2)
+
     # -- dynamics -------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

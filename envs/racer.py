@@ -181,6 +181,25 @@ class RacerEnv(gym.Env):
         """Return a copy of the current task."""
         return {key: value.copy() for key, value in self._task.items()}
 
+    @property
+    def task_encoding_size(self) -> int:
+        """Length of :meth:`encode_task`: (used, mu, sigma) per marker and component slot."""
+        return 3 * len(self.markers) * self.max_components
+
+    def encode_task(self, task: TaskDict) -> np.ndarray:
+        """The task as a fixed-length vector for an oracle policy.
+
+        Per marker (in marker order), ``max_components`` slots of ``(1, mu, sigma)`` for the used
+        components sorted by ``mu`` (the reward is a maximum over them, so their order carries nothing),
+        then ``(0, 0, 0)`` for each unused slot.
+        """
+        mu, sigma = np.asarray(task["mu"]), np.asarray(task["sigma"])
+        slots = np.zeros((len(self.markers), self.max_components, 3), dtype=np.float32)
+        for marker, count in enumerate(np.asarray(task["n_components"])):
+            order = np.argsort(mu[marker, :count])
+            slots[marker, :count] = np.stack([np.ones(count), mu[marker, order], sigma[marker, order]], axis=1)
+        return slots.reshape(-1)
+
     # -- dynamics -------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

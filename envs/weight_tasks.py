@@ -37,3 +37,12 @@ class ConvexWeightTasks:
     def get_task(self) -> np.ndarray:
         """Return a copy of the weights."""
         return self._task.copy()
+
+    @property
+    def task_encoding_size(self) -> int:
+        """Length of :meth:`encode_task`: one entry per component."""
+        return len(self.task_components)
+
+    def encode_task(self, task: np.ndarray) -> np.ndarray:
+        """The task as a fixed-length vector for an oracle policy: the weights themselves."""
+        return np.asarray(task, dtype=np.float32).reshape(self.task_encoding_size)

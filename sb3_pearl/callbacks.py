@@ -53,13 +53,68 @@ def iteration_callbacks(callback: BaseCallback | None) -> Iterator[IterationCall
         yield from iteration_callbacks(callback.callback)
 
 
+class EvaluationLog:
+    """The evaluations of a run so far, written as ``evaluations.npz``.
+
+    SB3's ``EvalCallback`` keys: ``timesteps`` ``[n_evals]``, ``results`` and ``ep_lengths``
+    ``[n_evals, n_tasks * n_eval_episodes]`` (the mean of a row is the return over the tasks), plus
+    ``task_returns`` ``[n_evals, n_tasks, n_eval_episodes]`` and ``iterations`` ``[n_evals]`` (PEARL's
+    iteration count; the number of gradient updates for SB3 algorithms).
+    """
+
+    def __init__(self) -> None:
+        self.timesteps: list[int] = []
+        self.iterations: list[int] = []
+        self.task_returns: list[np.ndarray] = []
+        self.task_lengths: list[np.ndarray] = []
+
+    def append(self, timesteps: int, iteration: int, returns: np.ndarray, lengths: np.ndarray) -> None:
+        """Record one evaluation: ``returns`` and ``lengths`` of shape ``[n_tasks, n_eval_episodes]``."""
+        self.timesteps.append(int(timesteps))
+        self.iterations.append(int(iteration))
+        self.task_returns.append(np.asarray(returns, dtype=float))
+        self.task_lengths.append(np.asarray(lengths, dtype=np.int64))
+
+    def continue_from(self, path: str, max_timesteps: int) -> int:
+        """Take over the evaluations of an earlier ``evaluations.npz`` up to ``max_timesteps`` steps.
+
+        A resumed run calls this so that its ``evaluations.npz`` continues the interrupted run's; the
+        evaluations after its checkpoint are dropped, because the resumed run does them again.
+
+        :return: the number of evaluations taken over.
+        """
+        if not os.path.isfile(path):
+            return 0
+        with np.load(path) as data:
+            kept = data["timesteps"] <= max_timesteps
+            self.timesteps = [int(step) for step in data["timesteps"][kept]]
+            self.iterations = [int(iteration) for iteration in data["iterations"][kept]]
+            self.task_returns = list(data["task_returns"][kept])
+            self.task_lengths = list(
+                data["ep_lengths"][kept].reshape(data["task_returns"][kept].shape).astype(np.int64)
+            )
+        return len(self.timesteps)
+
+    def save(self, folder: str) -> None:
+        """Write ``folder/evaluations.npz`` with everything evaluated so far."""
+        os.makedirs(folder, exist_ok=True)
+        task_returns = np.stack(self.task_returns)
+        task_lengths = np.stack(self.task_lengths)
+        np.savez(
+            os.path.join(folder, "evaluations.npz"),
+            timesteps=np.array(self.timesteps),
+            iterations=np.array(self.iterations),
+            results=task_returns.reshape(len(task_returns), -1),
+            ep_lengths=task_lengths.reshape(len(task_lengths), -1),
+            task_returns=task_returns,
+        )
+
+
 class MetaEvalCallback(IterationCallback):
     """Run the paper's meta-test protocol every ``eval_freq`` iterations and record the results.
 
-    Writes ``evaluations.npz`` in ``log_path`` with SB3's ``EvalCallback`` keys: ``timesteps``
-    ``[n_evals]``, ``results`` and ``ep_lengths`` ``[n_evals, n_tasks * n_eval_episodes]`` (so that the
-    mean of a row is the meta-test return), plus ``task_returns`` ``[n_evals, n_tasks, n_eval_episodes]``
-    and ``iterations`` ``[n_evals]``. Logs ``eval/mean_meta_return`` and ``eval/std_meta_return``.
+    Writes ``evaluations.npz`` in ``log_path`` (layout: :class:`EvaluationLog`).
+    Logs ``eval/mean_meta_return`` and ``eval/std_meta_return``.
 
     :param eval_env: env with the task protocol used for evaluation (not the training env).
     :param eval_freq: iterations between evaluations.
@@ -95,10 +150,7 @@ class MetaEvalCallback(IterationCallback):
         self.log_path = log_path
         self.posterior = posterior
         self.seed = seed
-        self.evaluations_timesteps: list[int] = []
-        self.evaluations_iterations: list[int] = []
-        self.evaluations_task_returns: list[np.ndarray] = []
-        self.evaluations_task_lengths: list[np.ndarray] = []
+        self.evaluations = EvaluationLog()
 
     def _on_iteration_end(self) -> bool:
         iteration = self.model.n_iterations
@@ -114,53 +166,21 @@ class MetaEvalCallback(IterationCallback):
             posterior=self.posterior,
             seed=self.seed,
         )
-        self.evaluations_timesteps.append(self.num_timesteps)
-        self.evaluations_iterations.append(iteration)
-        self.evaluations_task_returns.append(returns)
-        self.evaluations_task_lengths.append(lengths)
-        mean_return, std_return = float(returns.mean()), float(returns.mean(axis=1).std())
-        self.logger.record("eval/mean_meta_return", mean_return)
-        self.logger.record("eval/std_meta_return", std_return)
-        if self.verbose >= 1:
-            print(
-                f"Meta-test at {self.num_timesteps} steps: return {mean_return:.2f} +/- {std_return:.2f} "
-                f"over {len(tasks)} tasks"
-            )
+        self.evaluations.append(self.num_timesteps, iteration, returns, lengths)
+        record_evaluation(self, returns, f"Meta-test at {self.num_timesteps} steps", "meta_return")
         if self.log_path is not None:
-            self.save()
+            self.evaluations.save(self.log_path)
         return True
 
     def continue_from(self, path: str, max_timesteps: int) -> int:
-        """Take over the evaluations of an earlier ``evaluations.npz`` up to ``max_timesteps`` steps.
+        """See :meth:`EvaluationLog.continue_from`."""
+        return self.evaluations.continue_from(path, max_timesteps)
 
-        A resumed run calls this so that its ``evaluations.npz`` continues the interrupted run's; the
-        evaluations after its checkpoint are dropped, because the resumed run does them again.
 
-        :return: the number of evaluations taken over.
-        """
-        if not os.path.isfile(path):
-            return 0
-        with np.load(path) as data:
-            kept = data["timesteps"] <= max_timesteps
-            self.evaluations_timesteps = [int(step) for step in data["timesteps"][kept]]
-            self.evaluations_iterations = [int(iteration) for iteration in data["iterations"][kept]]
-            self.evaluations_task_returns = list(data["task_returns"][kept])
-            self.evaluations_task_lengths = list(
-                data["ep_lengths"][kept].reshape(data["task_returns"][kept].shape).astype(np.int64)
-            )
-        return len(self.evaluations_timesteps)
-
-    def save(self) -> None:
-        """Write ``evaluations.npz`` with everything evaluated so far."""
-        assert self.log_path is not None
-        os.makedirs(self.log_path, exist_ok=True)
-        task_returns = np.stack(self.evaluations_task_returns)
-        task_lengths = np.stack(self.evaluations_task_lengths)
-        np.savez(
-            os.path.join(self.log_path, "evaluations.npz"),
-            timesteps=np.array(self.evaluations_timesteps),
-            iterations=np.array(self.evaluations_iterations),
-            results=task_returns.reshape(len(task_returns), -1),
-            ep_lengths=task_lengths.reshape(len(task_lengths), -1),
-            task_returns=task_returns,
-        )
+def record_evaluation(callback: BaseCallback, returns: np.ndarray, what: str, key: str) -> None:
+    """Log ``eval/mean_<key>`` and ``eval/std_<key>`` (over tasks) of an evaluation and print it if verbose."""
+    mean_return, std_return = float(returns.mean()), float(returns.mean(axis=1).std())
+    callback.logger.record(f"eval/mean_{key}", mean_return)
+    callback.logger.record(f"eval/std_{key}", std_return)
+    if callback.verbose >= 1:
+        print(f"{what}: return {mean_return:.2f} +/- {std_return:.2f} over {len(returns)} tasks")

@@ -36,16 +36,27 @@ from sb3_pearl.checkpoints import (
     load_rng_states,
 )
 from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plain, read_hyperparams_file, resolve_entry
+from sb3_pearl.multitask_sac import (
+    MULTITASK_ALGORITHMS,
+    MULTITASK_DEFAULTS,
+    split_multitask,
+    task_sets,
+    train_multitask_sac,
+)
 from sb3_pearl.pearl import PEARL, ContextPolicy
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
 from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
+from sb3_pearl.task_wrappers import TaskEncodingWrapper
 from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
 
 PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
 SAC_ALGORITHMS = ("sac200", "sac")
-ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS)
+ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS, *MULTITASK_ALGORITHMS)
 HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
+# Algorithms that share another's hyperparameter file (the oracle and the task-blind SAC differ only in
+# what they observe); every other algorithm reads hyperparams/<algo>.yml.
+HYPERPARAMS_FILES = {"oracle_sac": "multitask_sac", "blind_sac": "multitask_sac"}
 CONFIG_FILE = "config.yml"
 EVALUATIONS_FILE = "evaluations.npz"
 # Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
@@ -128,6 +139,8 @@ def constructor_defaults(algo: str) -> dict[str, Any]:
     }
     if algo in SAC_ALGORITHMS:
         defaults.update(TASK_SET_DEFAULTS)
+    if algo in MULTITASK_ALGORITHMS:
+        defaults.update(MULTITASK_DEFAULTS)
     return defaults
 
 
@@ -184,7 +197,8 @@ def resolve_config(
     check_env_id(env_id)
     if eval_posterior not in POSTERIOR_ESTIMATES:
         raise ConfigError(f"Unknown posterior {eval_posterior!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
-    path = pathlib.Path(conf_file) if conf_file is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+    default_path = HYPERPARAMS_DIR / f"{HYPERPARAMS_FILES.get(algo, algo)}.yml"
+    path = pathlib.Path(conf_file) if conf_file is not None else default_path
     hyperparams = resolve_entry(read_hyperparams_file(path), env_id, scale, source=str(path))
     hyperparams = merge(hyperparams, overrides or {})
     for key, reason in SET_BY_TRAIN_PY.items():
@@ -243,6 +257,12 @@ def check_constructible(config: RunConfig) -> None:
     try:
         if config.algo in PEARL_ALGORITHMS:
             PEARL(env=env, _init_setup_model=False, **kwargs)
+        elif config.algo in MULTITASK_ALGORITHMS:
+            check_task_protocol(env)
+            sac_kwargs, task_set = split_multitask(kwargs)
+            observed = TaskEncodingWrapper(env) if config.algo == "oracle_sac" else env
+            SAC(env=observed, _init_setup_model=False, **sac_kwargs)
+            task_sets(config.make_env, task_set)
         else:
             check_task_protocol(env)
             sac_kwargs, task_set = split_task_set(kwargs)
@@ -328,7 +348,7 @@ def is_finished(run_dir: pathlib.Path, config: RunConfig) -> bool:
 
 def final_file(config: RunConfig) -> str:
     """The file a run writes last, whose presence marks it finished."""
-    return MODEL_FILE if config.algo in PEARL_ALGORITHMS else EVALUATIONS_FILE
+    return EVALUATIONS_FILE if config.algo in SAC_ALGORITHMS else MODEL_FILE
 
 
 def package_versions() -> dict[str, str]:
@@ -375,6 +395,24 @@ def train(
     """Train (or, with ``resume``, continue) the run in ``run_dir``; returns ``run_dir``."""
     if config.algo in PEARL_ALGORITHMS:
         train_pearl(config, run_dir, progress, verbose, callbacks or [], resume)
+    elif config.algo in MULTITASK_ALGORITHMS:
+        train_multitask_sac(
+            config.algo,
+            config.make_env,
+            constructor_kwargs(config),
+            n_timesteps=config.n_timesteps,
+            eval_freq=config.eval_freq,
+            save_freq=config.save_freq,
+            seed=config.seed,
+            run_dir=run_dir,
+            device=config.device,
+            progress=progress,
+            verbose=verbose,
+            callbacks=callbacks,
+            resume=resume,
+            eval_seed=EVAL_SEED,
+        )
+        shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
     else:
         train_sac_baseline(
             config.algo,

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from envs import ENV_IDS
-from sb3_pearl.experiment import ALGORITHMS, HYPERPARAMS_DIR, PEARL_ALGORITHMS, resolve_config
+from sb3_pearl.experiment import ALGORITHMS, HYPERPARAMS_DIR, HYPERPARAMS_FILES, PEARL_ALGORITHMS, resolve_config
 from sb3_pearl.hyperparams import ConfigError, merge, parse_overrides, resolve_entry
 
 # The paper's per-family settings (ENVIRONMENTS.md section 5): latent d, RBF units k, meta-training steps.
@@ -124,15 +124,39 @@ def test_paper_scale_matches_the_paper(env_id):
         assert hyperparams[key] == value, key
 
 
+def steps_per_iteration(pearl: dict) -> int:
+    """Environment steps PEARL collects per iteration."""
+    return pearl["n_tasks_per_iteration"] * (
+        pearl["n_prior_steps"] + pearl["n_posterior_steps"] + pearl["n_extra_posterior_steps"]
+    )
+
+
+@pytest.mark.parametrize("algo", ["sac", "oracle_sac"])
 @pytest.mark.parametrize("scale", ["cpu", "paper"])
-def test_sac_has_pearls_gradient_steps_per_env_step(scale):
+def test_sac_has_pearls_gradient_steps_per_env_step(algo, scale):
     for env_id in ENV_IDS:
         pearl = resolve_config("rbf_pearl", env_id, scale=scale).hyperparams
-        sac = resolve_config("sac", env_id, scale=scale).hyperparams
-        steps_per_iteration = pearl["n_tasks_per_iteration"] * (
-            pearl["n_prior_steps"] + pearl["n_posterior_steps"] + pearl["n_extra_posterior_steps"]
-        )
-        assert sac["gradient_steps"] / sac["train_freq"] == pytest.approx(pearl["gradient_steps"] / steps_per_iteration)
+        sac = resolve_config(algo, env_id, scale=scale).hyperparams
+        ratio = pearl["gradient_steps"] / steps_per_iteration(pearl)
+        assert sac["gradient_steps"] / sac["train_freq"] == pytest.approx(ratio), env_id
+
+
+@pytest.mark.parametrize("scale", ["cpu", "paper"])
+def test_multitask_sac_matches_pearls_tasks_budget_and_batch(scale):
+    for env_id in ENV_IDS:
+        pearl_config = resolve_config("rbf_pearl", env_id, scale=scale)
+        pearl = pearl_config.hyperparams
+        for algo in ("oracle_sac", "blind_sac"):
+            config = resolve_config(algo, env_id, scale=scale)
+            sac = config.hyperparams
+            for key in ("n_train_tasks", "n_test_tasks", "task_seed"):
+                assert sac[key] == pearl[key], (env_id, key)
+            assert config.n_timesteps == pearl_config.n_timesteps, env_id
+            assert sac["learning_starts"] == pearl["n_train_tasks"] * pearl["n_initial_steps"], env_id
+            assert sac["batch_size"] == pearl["meta_batch_size"] * pearl["batch_size"], env_id
+            assert sac["policy_kwargs"]["net_arch"] == pearl["policy_kwargs"]["net_arch"], env_id
+            # Evaluated at least as often as PEARL, on the same step axis.
+            assert config.eval_freq <= pearl_config.eval_freq * steps_per_iteration(pearl), env_id
 
 
 @pytest.mark.parametrize("algo", ["sac", "sac200"])
@@ -146,7 +170,8 @@ def test_sac_baselines_use_pearls_test_tasks(algo, scale):
 
 
 def test_files_are_the_documented_ones():
-    assert sorted(path.stem for path in pathlib.Path(HYPERPARAMS_DIR).glob("*.yml")) == sorted(ALGORITHMS)
+    files = {HYPERPARAMS_FILES.get(algo, algo) for algo in ALGORITHMS}
+    assert sorted(path.stem for path in pathlib.Path(HYPERPARAMS_DIR).glob("*.yml")) == sorted(files)
 
 
 @pytest.mark.parametrize(("scale", "limit_gb"), [("cpu", 6.0), ("paper", 12.0)])

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import torch as th
 import yaml
+from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pearl import PEARL, IterationCallback
 from sb3_pearl.experiment import (
@@ -56,6 +58,10 @@ TINY_ARGS = {
     **{algo: (["-n", "480", "--eval-freq", "2", "--n-explore-steps", "20"], TINY_PEARL) for algo in PEARL_ALGORITHMS},
     "sac200": (["-n", "60"], TINY_SAC),
     "sac": (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "first_test_tasks:2"]),
+    **{
+        algo: (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "n_train_tasks:3"])
+        for algo in ("oracle_sac", "blind_sac")
+    },
 }
 
 
@@ -107,6 +113,32 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
         assert sorted(path.name for path in (run_dir / "tasks").iterdir()) == ["task_00", "task_01"]
     else:
         assert list(evaluations["timesteps"]) == [40, 80]
+    if algo in ("oracle_sac", "blind_sac"):
+        model = SAC.load(run_dir / "model.zip")
+        # The oracle observes the goal besides the position; the task-blind SAC only the position.
+        assert model.observation_space.shape == ((4,) if algo == "oracle_sac" else (2,))
+        assert model.num_timesteps == 80 and not (run_dir / "checkpoint").exists()
+
+
+def test_multitask_sac_resumes_from_its_last_checkpoint(tmp_path):
+    config = tiny_config("oracle_sac", save_freq=40)
+
+    class CrashAfterSteps(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps == 60:
+                raise KeyboardInterrupt("simulated kill")
+            return True
+
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps()])
+    killed = tmp_path / "oracle_sac" / "SocialRL-PointRobot-v0_1"
+    # The point robot's episodes are 20 steps: the checkpoint is the episode end at step 40.
+    assert SAC.load(killed / "checkpoint" / "model.zip").num_timesteps == 40
+    resume(killed, verbose=0)
+    assert SAC.load(killed / "model.zip").num_timesteps == 80
+    with np.load(killed / "evaluations.npz") as evaluations:
+        assert list(evaluations["timesteps"]) == [40, 80]
+    assert not (killed / "checkpoint").exists()
 
 
 def test_run_folders_count_up(tmp_path):

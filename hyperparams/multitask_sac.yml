@@ -1,0 +1,98 @@
+# oracle_sac and blind_sac: one SB3 SAC trained on PEARL's meta-training tasks (each episode one of them,
+# drawn uniformly), told the task through its encoding (oracle_sac) or not (blind_sac), evaluated on
+# PEARL's meta-test tasks without exploration. Both read this file.
+# Matched to the PEARL files at each scale: the same training and test tasks (n_train_tasks, n_test_tasks,
+# task_seed), the same environment-step budget, learning_starts = PEARL's initial steps over all tasks
+# (n_train_tasks x n_initial_steps), PEARL's gradient steps per environment step (gradient_steps /
+# train_freq; tests/test_hyperparams.py checks it), PEARL's samples per gradient step (batch_size =
+# meta_batch_size x batch_size) and networks, evaluations about as often on the step axis.
+default:
+  policy: MlpPolicy
+  policy_kwargs:
+    net_arch: [128, 128, 128]
+  n_train_tasks: 100
+  n_test_tasks: 20
+  task_seed: 0
+  buffer_size: 250000           # every step of the longest cpu-scale budget
+  batch_size: 1024              # PEARL: 8 tasks x 128
+  learning_rate: 0.0003
+  paper:
+    policy_kwargs:
+      net_arch: [300, 300, 300]
+    buffer_size: 1000000
+    batch_size: 4096            # PEARL: 16 tasks x 256
+    train_freq: 5               # PEARL: 2000 gradient steps per 5 x 1000 steps
+    gradient_steps: 2
+
+SocialRL/PointRobot-v0:
+  n_timesteps: 90000
+  eval_freq: 10000              # PEARL: every 10 iterations of 5 x 200 steps
+  n_train_tasks: 40
+  learning_starts: 8000         # PEARL: 40 tasks x 200
+  policy_kwargs:
+    net_arch: [64, 64, 64]
+  batch_size: 512               # PEARL: 8 tasks x 64
+  train_freq: 2                 # PEARL: 500 gradient steps per 5 x 200 steps
+  gradient_steps: 1
+  paper:
+    n_timesteps: 300000
+    eval_freq: 25000
+    n_train_tasks: 100
+    learning_starts: 20000
+    batch_size: 1024            # PEARL: 16 tasks x 64
+    train_freq: 1               # PEARL: 1000 gradient steps per 5 x 200 steps
+    gradient_steps: 1
+
+SocialRL/Racer-v0:
+  n_timesteps: 200000
+  eval_freq: 10000              # PEARL: every 5 iterations of 5 x 400 steps
+  learning_starts: 40000        # PEARL: 100 tasks x 400
+  train_freq: 4                 # PEARL: 500 gradient steps per 5 x 400 steps
+  gradient_steps: 1
+  paper:
+    train_freq: 5             # the env's cpu keys sit above default.paper
+    gradient_steps: 2
+    n_timesteps: 1100000
+    eval_freq: 25000
+    learning_starts: 200000
+
+SocialRL/GazeControl-v0:
+  n_timesteps: 150000
+  eval_freq: 15000              # PEARL: every 3 iterations of 5 x 1000 steps
+  learning_starts: 40000
+  train_freq: 10                # PEARL: 500 gradient steps per 5 x 1000 steps
+  gradient_steps: 1
+  paper:
+    train_freq: 5             # the env's cpu keys sit above default.paper
+    gradient_steps: 2
+    n_timesteps: 1600000
+    eval_freq: 50000
+    learning_starts: 200000
+    buffer_size: 500000         # 996 features: 4 GB
+
+SocialRL/GazeControlNonLinear-v0:
+  n_timesteps: 150000
+  eval_freq: 15000
+  learning_starts: 40000
+  train_freq: 10
+  gradient_steps: 1
+  paper:
+    train_freq: 5             # the env's cpu keys sit above default.paper
+    gradient_steps: 2
+    n_timesteps: 1800000
+    eval_freq: 50000
+    learning_starts: 200000
+    buffer_size: 500000
+
+SocialRL/SocialNavigation-v0:
+  n_timesteps: 250000
+  eval_freq: 7500               # PEARL: every 3 iterations of 5 x 500 steps
+  learning_starts: 50000        # PEARL: 100 tasks x 500
+  train_freq: 5                 # PEARL: 500 gradient steps per 5 x 500 steps
+  gradient_steps: 1
+  paper:
+    train_freq: 5             # the env's cpu keys sit above default.paper
+    gradient_steps: 2
+    n_timesteps: 6000000
+    eval_freq: 125000
+    learning_starts: 200000
