@@ -38,6 +38,8 @@ ALGO_NAMES = {
     "sac": "SAC",
     "maml_ppo": "MAML",
     "rl2": "RL2",
+    "oracle_sac": "Oracle SAC",
+    "blind_sac": "Task-blind SAC",
 }
 PEARL_ALGOS = ("pearl", "vanilla_pearl", "rbf_pearl", "rbf_pearl_fp")
 LEVEL_ALGOS = ("sac200",)  # evaluated once after 200 steps per task: a level, not a curve

@@ -22,6 +22,8 @@ from sb3_pearl.plots.runs import (
 )
 
 DEFAULT_BOOTSTRAP_REPS = 2000
+# Rows that do not compete for the bold best mean: per-task SAC and the oracle, which is told the task.
+UNRANKED_ALGOS = (*PER_TASK_ALGOS, "oracle_sac")
 
 
 def final_scores(runs: Sequence[Evaluations]) -> np.ndarray:
@@ -86,12 +88,13 @@ def table_envs(logdir: str | Path, envs: Sequence[str] | None) -> list[str]:
 def column_cells(scores: dict[str, np.ndarray], reps: int, bootstrap_seed: int) -> dict[str, str]:
     """The formatted cells of one environment's column, by algorithm, with the best mean in bold.
 
-    Full SAC is not ranked: it learns every test task from scratch with far more steps than the others.
+    Full SAC and the oracle are not ranked: the first learns every test task from scratch with far more
+    steps than the others, the second is told the task.
     """
     intervals = iqm_intervals(scores, reps, bootstrap_seed)
     means = {algo: float(matrix.mean()) for algo, matrix in scores.items()}
     decimals = column_decimals(list(means.values()))
-    best = max((mean for algo, mean in means.items() if algo not in PER_TASK_ALGOS), default=math.nan)
+    best = max((mean for algo, mean in means.items() if algo not in UNRANKED_ALGOS), default=math.nan)
     return {
         algo: format_cell(matrix, intervals[algo], decimals, means[algo] == best) for algo, matrix in scores.items()
     }
@@ -133,7 +136,8 @@ def final_table(
         "",
         "Final meta-test return (mean over the test tasks) as mean ± std over seeds; IQM: rliable's interquartile "
         f"mean over seeds x tasks with its 95 % stratified-bootstrap confidence interval ({reps} resamples). "
-        "Bold: the best mean of a column (full SAC, trained on each task from scratch, is not ranked). "
+        "Bold: the best mean of a column (full SAC, trained on each task from scratch, and the oracle, told the "
+        "task, are not ranked). "
         + seed_note(columns),
     ]
     return "\n".join(lines)
