@@ -146,6 +146,12 @@ def test_table_has_the_papers_layout_and_numbers(logdir):
     )
 
 
+def test_table_can_show_the_papers_numbers(logdir):
+    rows = table_rows(plots.final_table(logdir, reps=50, with_paper=True))
+    assert rows["RBF-PEARL"][0].endswith("; paper 65") and rows["PEARL"][0].endswith("; paper 56")
+    assert "paper" not in rows["RBF-PEARL"][1]  # the paper has no point-robot column
+
+
 def test_table_iqm_interval_contains_the_iqm(logdir):
     rows = table_rows(plots.final_table(logdir, envs=[POINT], reps=200))
     scores = np.stack([returns[-1] for returns in RETURNS["rbf_pearl", POINT]])

@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("logdir")
     table.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
     table.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples of the IQM CI")
+    table.add_argument("--paper", action="store_true", help="add the paper's number to each cell that has one")
     collapse = add("collapse", "per-dimension KL and posterior variance over training, one column per run")
     collapse.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     latents = add("latents", "adapted z of the tasks, coloured by task type")
@@ -66,7 +67,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "table":
         if args.reps < 1:
             raise PlotError(f"--reps must be >= 1, got {args.reps}.")
-        return final_table(args.logdir, args.envs, args.reps)
+        return final_table(args.logdir, args.envs, args.reps, with_paper=args.paper)
     if args.command == "collapse":
         return collapse_figure(args.run_dirs)
     if args.command == "latents":

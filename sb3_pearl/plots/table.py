@@ -22,6 +22,20 @@ from sb3_pearl.plots.runs import (
 )
 
 DEFAULT_BOOTSTRAP_REPS = 2000
+# The paper's final returns (its table; SAC-200 on the racer read from its text, "about 30").
+_PAPER_COLUMNS = ("rbf_pearl", "pearl", "vanilla_pearl", "rbf_pearl_fp", "sac200")
+_PAPER_ROWS = {
+    "SocialRL/GazeControl-v0": (549, 516, 514, 543, None),
+    "SocialRL/GazeControlNonLinear-v0": (542, 460, 469, 518, None),
+    "SocialRL/SocialNavigation-v0": (344, 297, 253, 322, None),
+    "SocialRL/Racer-v0": (65, 56, 56, 72, 30),
+}
+PAPER_RESULTS = {
+    (algo, env_id): value
+    for env_id, values in _PAPER_ROWS.items()
+    for algo, value in zip(_PAPER_COLUMNS, values, strict=True)
+    if value is not None
+}
 # Rows that do not compete for the bold best mean: per-task SAC and the oracle, which is told the task.
 UNRANKED_ALGOS = (*PER_TASK_ALGOS, "oracle_sac")
 
@@ -115,18 +129,25 @@ def final_table(
     envs: Sequence[str] | None = None,
     reps: int = DEFAULT_BOOTSTRAP_REPS,
     bootstrap_seed: int = 0,
+    with_paper: bool = False,
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
     A cell is the final meta-test return (mean over the test tasks) as mean ± std over seeds, then
     rliable's IQM over seeds x tasks with its 95 % stratified-bootstrap CI. The best mean of each column
-    is bold, as in the paper; an algorithm without runs of an env has "n/a".
+    is bold, as in the paper; an algorithm without runs of an env has "n/a". With ``with_paper`` a cell
+    also shows the paper's number (:data:`PAPER_RESULTS`) where it reports one.
     """
     env_ids = table_envs(logdir, envs)
     columns = {
         env_id: {algo: final_scores(runs) for algo, runs in load_env_runs(logdir, env_id).items()} for env_id in env_ids
     }
     cells = {env_id: column_cells(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
+    if with_paper:
+        for env_id, column in cells.items():
+            for algo in column:
+                if (algo, env_id) in PAPER_RESULTS:
+                    column[algo] += f"; paper {PAPER_RESULTS[algo, env_id]}"
     rows = sort_algos([algo for scores in columns.values() for algo in scores])
     header = ["Algorithm", *(env_name(env_id) for env_id in env_ids)]
     lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
@@ -138,6 +159,7 @@ def final_table(
         f"mean over seeds x tasks with its 95 % stratified-bootstrap confidence interval ({reps} resamples). "
         "Bold: the best mean of a column (full SAC, trained on each task from scratch, and the oracle, told the "
         "task, are not ranked). "
-        + seed_note(columns),
+        + seed_note(columns)
+        + (' "paper": the paper\'s reported return of that cell.' if with_paper else ""),
     ]
     return "\n".join(lines)
