@@ -7,11 +7,19 @@ std over seeds, wall time) and ``parity.png`` (mean +/- std over seeds per preci
 The point-robot configuration is the learning check's (``point_robot_learning_check.py``).
 
     python experiments/precision_parity.py --env SocialRL/PointRobot-v0 [--seeds 0 1 2] [--timesteps 60000]
+
+Runs made elsewhere (``train.py --precision fp32|bf16 --seed N``, e.g. at the cpu scale) are summarised
+without training: copy each run folder (without its model) to ``OUT/<precision>_seed<N>/`` and call
+
+    python experiments/precision_parity.py --summarise --env SocialRL/GazeControl-v0 --out OUT [--seeds 0 1 2]
+
+(the wall time then comes from the last ``time/time_elapsed`` of each run's ``progress.csv``).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import time
@@ -66,22 +74,46 @@ def plot(out: str, seeds: list[int], env_id: str) -> None:
     figure.savefig(os.path.join(out, "parity.png"), dpi=120)
 
 
+def summarise_runs(out: str, seeds: list[int]) -> dict:
+    """Final return and wall time of each ``OUT/<precision>_seed<N>/`` run folder made by train.py."""
+    results = {}
+    for precision in PRECISIONS:
+        for seed in seeds:
+            folder = os.path.join(out, f"{precision}_seed{seed}")
+            with np.load(os.path.join(folder, "evaluations.npz")) as data:
+                final_return = float(data["results"][-1].mean())
+            with open(os.path.join(folder, "progress.csv")) as file:
+                rows = [row for row in csv.DictReader(file) if row.get("time/time_elapsed")]
+            results[f"{precision}_seed{seed}"] = {
+                "final_return": final_return,
+                "seconds": float(rows[-1]["time/time_elapsed"]),
+            }
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="SocialRL/PointRobot-v0", choices=sorted(CONFIGS))
+    parser.add_argument("--env", default="SocialRL/PointRobot-v0", help=f"env id (training: {', '.join(CONFIGS)})")
+    parser.add_argument("--summarise", action="store_true", help="summarise train.py runs in --out, train nothing")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--timesteps", type=int, default=60_000)
     parser.add_argument("--eval-freq", type=int, default=10, help="iterations between evaluations")
     parser.add_argument("--out", default="results/precision_parity/point_robot")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    jobs = [(precision, seed) for seed in args.seeds for precision in PRECISIONS]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        futures = {
-            job: pool.submit(run, args.env, job[0], job[1], args.timesteps, args.eval_freq, args.out) for job in jobs
-        }
-        results = {f"{precision}_seed{seed}": future.result() for (precision, seed), future in futures.items()}
-    summary: dict = {"env": args.env, "timesteps": args.timesteps, "runs": results}
+    if args.summarise:
+        results = summarise_runs(args.out, args.seeds)
+    else:
+        if args.env not in CONFIGS:
+            parser.error(f"--env {args.env} has no training configuration here; allowed: {', '.join(CONFIGS)}.")
+        jobs = [(precision, seed) for seed in args.seeds for precision in PRECISIONS]
+        with ProcessPoolExecutor(max_workers=2) as pool:
+            futures = {
+                job: pool.submit(run, args.env, job[0], job[1], args.timesteps, args.eval_freq, args.out)
+                for job in jobs
+            }
+            results = {f"{precision}_seed{seed}": future.result() for (precision, seed), future in futures.items()}
+    summary: dict = {"env": args.env, "timesteps": None if args.summarise else args.timesteps, "runs": results}
     for precision in PRECISIONS:
         finals = [results[f"{precision}_seed{seed}"]["final_return"] for seed in args.seeds]
         seconds = [results[f"{precision}_seed{seed}"]["seconds"] for seed in args.seeds]

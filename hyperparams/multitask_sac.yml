@@ -4,8 +4,9 @@
 # Matched to the PEARL files at each scale: the same training and test tasks (n_train_tasks, n_test_tasks,
 # task_seed), the same environment-step budget, learning_starts = PEARL's initial steps over all tasks
 # (n_train_tasks x n_initial_steps), PEARL's gradient steps per environment step (gradient_steps /
-# train_freq; tests/test_hyperparams.py checks it), PEARL's samples per gradient step (batch_size =
-# meta_batch_size x batch_size) and networks, evaluations about as often on the step axis.
+# train_freq; tests/test_hyperparams.py checks it), PEARL's networks, evaluations about as often on the
+# step axis. The batch is SB3's default 256 at both scales: PEARL's 8 x 128 (16 x 256) samples per step
+# made SB3's SAC step about 4 times slower than PEARL's whole step at the cpu scale.
 default:
   policy: MlpPolicy
   policy_kwargs:
@@ -14,13 +15,12 @@ default:
   n_test_tasks: 20
   task_seed: 0
   buffer_size: 250000           # every step of the longest cpu-scale budget
-  batch_size: 1024              # PEARL: 8 tasks x 128
+  batch_size: 256
   learning_rate: 0.0003
   paper:
     policy_kwargs:
       net_arch: [300, 300, 300]
     buffer_size: 1000000
-    batch_size: 4096            # PEARL: 16 tasks x 256
     train_freq: 5               # PEARL: 2000 gradient steps per 5 x 1000 steps
     gradient_steps: 2
 
@@ -31,7 +31,6 @@ SocialRL/PointRobot-v0:
   learning_starts: 8000         # PEARL: 40 tasks x 200
   policy_kwargs:
     net_arch: [64, 64, 64]
-  batch_size: 512               # PEARL: 8 tasks x 64
   train_freq: 2                 # PEARL: 500 gradient steps per 5 x 200 steps
   gradient_steps: 1
   paper:
@@ -39,7 +38,6 @@ SocialRL/PointRobot-v0:
     eval_freq: 25000
     n_train_tasks: 100
     learning_starts: 20000
-    batch_size: 1024            # PEARL: 16 tasks x 64
     train_freq: 1               # PEARL: 1000 gradient steps per 5 x 200 steps
     gradient_steps: 1
 

@@ -142,7 +142,7 @@ def test_sac_has_pearls_gradient_steps_per_env_step(algo, scale):
 
 
 @pytest.mark.parametrize("scale", ["cpu", "paper"])
-def test_multitask_sac_matches_pearls_tasks_budget_and_batch(scale):
+def test_multitask_sac_matches_pearls_tasks_budget_and_updates(scale):
     for env_id in ENV_IDS:
         pearl_config = resolve_config("rbf_pearl", env_id, scale=scale)
         pearl = pearl_config.hyperparams
@@ -153,7 +153,7 @@ def test_multitask_sac_matches_pearls_tasks_budget_and_batch(scale):
                 assert sac[key] == pearl[key], (env_id, key)
             assert config.n_timesteps == pearl_config.n_timesteps, env_id
             assert sac["learning_starts"] == pearl["n_train_tasks"] * pearl["n_initial_steps"], env_id
-            assert sac["batch_size"] == pearl["meta_batch_size"] * pearl["batch_size"], env_id
+            assert sac["batch_size"] == 256, env_id
             assert sac["policy_kwargs"]["net_arch"] == pearl["policy_kwargs"]["net_arch"], env_id
             # Evaluated at least as often as PEARL, on the same step axis.
             assert config.eval_freq <= pearl_config.eval_freq * steps_per_iteration(pearl), env_id
