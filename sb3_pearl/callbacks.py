@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -184,3 +185,47 @@ def record_evaluation(callback: BaseCallback, returns: np.ndarray, what: str, ke
     callback.logger.record(f"eval/std_{key}", std_return)
     if callback.verbose >= 1:
         print(f"{what}: return {mean_return:.2f} +/- {std_return:.2f} over {len(returns)} tasks")
+
+
+class PeriodicEvalCallback(BaseCallback):
+    """Every ``eval_freq`` environment steps, ``evaluate(model)`` on a task set; writes ``evaluations.npz``.
+
+    For SB3 algorithms (the multi-task SACs, RL2), whose training has no PEARL iterations. The first
+    evaluation comes at the first step on or after ``eval_freq`` steps, then every ``eval_freq`` more
+    (also when several envs advance the step count together, and after a resume).
+
+    :param evaluate: ``model -> (returns, lengths)``, each ``[n_tasks, n_eval_episodes]``.
+    :param eval_freq: environment steps between evaluations.
+    :param log_path: folder of ``evaluations.npz`` (layout: :class:`EvaluationLog`).
+    :param label: what the printed line and the logged ``eval/mean_<label>`` call the return.
+    """
+
+    def __init__(
+        self,
+        evaluate: Callable[[BaseAlgorithm], tuple[np.ndarray, np.ndarray]],
+        eval_freq: int,
+        log_path: str,
+        label: str = "test_return",
+        verbose: int = 0,
+    ):
+        super().__init__(verbose)
+        if eval_freq < 1:
+            raise ValueError(f"eval_freq must be >= 1 (environment steps), got {eval_freq}.")
+        self.evaluate = evaluate
+        self.eval_freq = eval_freq
+        self.log_path = log_path
+        self.label = label
+        self.next_evaluation = eval_freq
+        self.evaluations = EvaluationLog()
+
+    def _on_training_start(self) -> None:
+        self.next_evaluation = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next_evaluation:
+            returns, lengths = self.evaluate(self.model)
+            self.evaluations.append(self.num_timesteps, getattr(self.model, "_n_updates", 0), returns, lengths)
+            record_evaluation(self, returns, f"Test tasks at {self.num_timesteps} steps", self.label)
+            self.evaluations.save(self.log_path)
+            self.next_evaluation = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
+        return True

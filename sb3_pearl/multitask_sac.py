@@ -17,6 +17,7 @@ run: SB3 resets the env when learning restarts).
 
 from __future__ import annotations
 
+import functools
 import pathlib
 from collections.abc import Callable
 from typing import Any
@@ -29,7 +30,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_pearl.callbacks import EvaluationLog, record_evaluation
+from sb3_pearl.callbacks import PeriodicEvalCallback
 from sb3_pearl.checkpoints import (
     BUFFER_FILE,
     CHECKPOINT_DIR,
@@ -78,48 +79,18 @@ def observed_env(env: gym.Env, observe_task: bool) -> gym.Env:
     return TaskEncodingWrapper(env) if observe_task else env
 
 
-class TaskSetEvalCallback(BaseCallback):
-    """Every ``eval_freq`` steps, one deterministic episode per task; writes ``evaluations.npz``.
-
-    :param eval_env: a one-env VecEnv with the task protocol (and the model's observation space).
-    :param tasks: the tasks to evaluate.
-    :param eval_freq: environment steps between evaluations.
-    :param log_path: folder of ``evaluations.npz``.
-    :param seed: task ``i`` starts from ``reset(seed=seed + i)``.
-    """
-
-    def __init__(
-        self, eval_env: DummyVecEnv, tasks: list, eval_freq: int, log_path: str, seed: int = 0, verbose: int = 0
-    ):
-        super().__init__(verbose)
-        if eval_freq < 1:
-            raise ValueError(f"eval_freq must be >= 1 (environment steps), got {eval_freq}.")
-        self.eval_env = eval_env
-        self.tasks = tasks
-        self.eval_freq = eval_freq
-        self.log_path = log_path
-        self.seed = seed
-        self.evaluations = EvaluationLog()
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps % self.eval_freq == 0:
-            self.evaluate()
-        return True
-
-    def evaluate(self) -> None:
-        """Evaluate on every task now and write ``evaluations.npz``."""
-        returns = np.zeros((len(self.tasks), 1))
-        lengths = np.zeros((len(self.tasks), 1), dtype=np.int64)
-        for index, task in enumerate(self.tasks):
-            self.eval_env.env_method("set_task", task)
-            self.eval_env.seed(self.seed + index)
-            episode_returns, episode_lengths = evaluate_policy(
-                self.model, self.eval_env, n_eval_episodes=1, deterministic=True, return_episode_rewards=True
-            )
-            returns[index], lengths[index] = episode_returns, episode_lengths
-        self.evaluations.append(self.num_timesteps, self.model._n_updates, returns, lengths)
-        record_evaluation(self, returns, f"Test tasks at {self.num_timesteps} steps", "test_return")
-        self.evaluations.save(self.log_path)
+def evaluate_on_tasks(model: SAC, eval_env: DummyVecEnv, tasks: list, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """One deterministic episode per task, task ``i`` from ``reset(seed=seed + i)``; ``[n_tasks, 1]`` each."""
+    returns = np.zeros((len(tasks), 1))
+    lengths = np.zeros((len(tasks), 1), dtype=np.int64)
+    for index, task in enumerate(tasks):
+        eval_env.env_method("set_task", task)
+        eval_env.seed(seed + index)
+        episode_returns, episode_lengths = evaluate_policy(
+            model, eval_env, n_eval_episodes=1, deterministic=True, return_episode_rewards=True
+        )
+        returns[index], lengths[index] = episode_returns, episode_lengths
+    return returns, lengths
 
 
 class EpisodeEndCheckpointCallback(ResumableCheckpointCallback):
@@ -177,7 +148,12 @@ def train_multitask_sac(
         [lambda: Monitor(observed_env(TaskSetWrapper(make_env(), train_tasks, seed), observe_task))]
     )
     eval_env = DummyVecEnv([lambda: Monitor(observed_env(make_env(), observe_task))])
-    evaluation = TaskSetEvalCallback(eval_env, test_tasks, eval_freq, str(run_dir), seed=eval_seed, verbose=verbose)
+    evaluation = PeriodicEvalCallback(
+        functools.partial(evaluate_on_tasks, eval_env=eval_env, tasks=test_tasks, seed=eval_seed),
+        eval_freq,
+        str(run_dir),
+        verbose=verbose,
+    )
     checkpoint = find_checkpoint(run_dir / CHECKPOINT_DIR) if resume else None
     rng_states = None
     if checkpoint is not None:
