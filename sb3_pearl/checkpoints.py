@@ -1,12 +1,15 @@
-"""Checkpoints of a PEARL run that a killed run resumes from: model, replay buffer and random states.
+"""Checkpoints that a killed run resumes from: model, replay buffer (off-policy) and random states.
 
-A checkpoint is taken at the end of an iteration (after its evaluation and its log row), where no episode
-is in flight: every collection round resets the env. It holds the model zip (networks, optimizers, counters such as
-``num_timesteps``, ``n_iterations`` and ``_n_updates``), the replay buffer and the states of every random
-generator that training draws from (Python, NumPy's global generator, torch, the training env's
-``np_random``). Restoring the generators after ``learn()``'s own setup makes a resumed run take the same
-steps as an uninterrupted one. Writes go to a temporary folder that replaces the previous checkpoint
-only when complete, so a kill during the write leaves the previous checkpoint intact.
+A PEARL checkpoint is taken at the end of an iteration (after its evaluation and its log row), where no
+episode is in flight: every collection round resets the env. (The multi-task SACs checkpoint at an
+episode end, RL2 at a rollout end; SB3 resets their env when learning restarts, so their resumed runs
+continue from the checkpoint without being step-for-step the uninterrupted run.) It holds the model zip
+(networks, optimizers, counters such as ``num_timesteps``, ``n_iterations`` and ``_n_updates``), the
+replay buffer and the states of every random generator that training draws from (Python, NumPy's global
+generator, torch, the training env's ``np_random``). Restoring the generators after ``learn()``'s own
+setup makes a resumed run take the same steps as an uninterrupted one. Writes go to a temporary folder
+that replaces the previous checkpoint only when complete, so a kill during the write leaves the previous
+checkpoint intact.
 """
 
 from __future__ import annotations
@@ -15,16 +18,15 @@ import pathlib
 import pickle
 import random
 import shutil
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.callbacks import IterationCallback
-
-if TYPE_CHECKING:
-    from sb3_pearl.pearl.pearl import PEARL
 
 CHECKPOINT_DIR = "checkpoint"
 MODEL_FILE = "model.zip"
@@ -59,15 +61,17 @@ def restore_rng_states(states: dict[str, Any], env: VecEnv | None) -> None:
             generator.bit_generator.state = state
 
 
-def save_checkpoint(model: PEARL, folder: str | pathlib.Path) -> None:
-    """Write model, replay buffer and random states to ``folder``, replacing an older checkpoint whole."""
+def save_checkpoint(model: BaseAlgorithm, folder: str | pathlib.Path) -> None:
+    """Write model, replay buffer (off-policy models) and random states to ``folder``, replacing an older
+    checkpoint whole."""
     folder = pathlib.Path(folder)
     partial = folder.with_name(folder.name + ".partial")
     previous = folder.with_name(folder.name + ".previous")
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     model.save(partial / MODEL_FILE)
-    model.save_replay_buffer(partial / BUFFER_FILE)
+    if isinstance(model, OffPolicyAlgorithm):
+        model.save_replay_buffer(partial / BUFFER_FILE)
     with (partial / RNG_FILE).open("wb") as file:
         pickle.dump(capture_rng_states(model.get_env()), file)
     if folder.exists():
@@ -77,11 +81,13 @@ def save_checkpoint(model: PEARL, folder: str | pathlib.Path) -> None:
     shutil.rmtree(previous, ignore_errors=True)
 
 
-def find_checkpoint(folder: str | pathlib.Path) -> pathlib.Path | None:
-    """The complete checkpoint in ``folder`` (or the previous one, if a replacement was interrupted)."""
+def find_checkpoint(folder: str | pathlib.Path, with_buffer: bool = True) -> pathlib.Path | None:
+    """The complete checkpoint in ``folder`` (or the previous one, if a replacement was interrupted);
+    ``with_buffer=False`` for on-policy models, whose checkpoints hold no replay buffer."""
     folder = pathlib.Path(folder)
+    needed = (MODEL_FILE, BUFFER_FILE, RNG_FILE) if with_buffer else (MODEL_FILE, RNG_FILE)
     for candidate in (folder, folder.with_name(folder.name + ".previous")):
-        if all((candidate / name).is_file() for name in (MODEL_FILE, BUFFER_FILE, RNG_FILE)):
+        if all((candidate / name).is_file() for name in needed):
             return candidate
     return None
 

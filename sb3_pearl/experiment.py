@@ -21,6 +21,7 @@ import numpy as np
 import stable_baselines3
 import torch as th
 import yaml
+from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -45,6 +46,8 @@ from sb3_pearl.multitask_sac import (
 )
 from sb3_pearl.pearl import PEARL, ContextPolicy
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
+from sb3_pearl.rl2 import RL2, GRUActorCriticPolicy
+from sb3_pearl.rl2.training import train_rl2
 from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
 from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
 from sb3_pearl.task_wrappers import TaskEncodingWrapper
@@ -52,7 +55,8 @@ from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
 
 PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
 SAC_ALGORITHMS = ("sac200", "sac")
-ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS, *MULTITASK_ALGORITHMS)
+ON_POLICY_ALGORITHMS = ("rl2",)
+ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS, *MULTITASK_ALGORITHMS, *ON_POLICY_ALGORITHMS)
 HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
 # Algorithms that share another's hyperparameter file (the oracle and the task-blind SAC differ only in
 # what they observe); every other algorithm reads hyperparams/<algo>.yml.
@@ -130,13 +134,17 @@ def check_env_id(env_id: str) -> None:
 
 def constructor_defaults(algo: str) -> dict[str, Any]:
     """The constructor arguments a hyperparameter file may set for ``algo``, with their defaults."""
-    cls = PEARL if algo in PEARL_ALGORITHMS else SAC
-    parameters = inspect.signature(cls.__init__).parameters
+    cls = PEARL if algo in PEARL_ALGORITHMS else RL2 if algo == "rl2" else SAC
+    # RL2 passes every RecurrentPPO argument on through **kwargs.
+    classes = (cls, *cls.__mro__[1:2]) if cls is RL2 else (cls,)
     defaults = {
         name: parameter.default
-        for name, parameter in parameters.items()
+        for klass in classes
+        for name, parameter in inspect.signature(klass.__init__).parameters.items()
         if name not in ("self", "policy", *SET_BY_TRAIN_PY) and parameter.default is not inspect.Parameter.empty
     }
+    if algo == "rl2":
+        del defaults["n_explore_steps"]  # the trial's exploration is the meta-test's: --n-explore-steps
     if algo in SAC_ALGORITHMS:
         defaults.update(TASK_SET_DEFAULTS)
     if algo in MULTITASK_ALGORITHMS:
@@ -146,12 +154,16 @@ def constructor_defaults(algo: str) -> dict[str, Any]:
 
 def policy_class(algo: str, policy: Any) -> type:
     """The policy class a ``policy`` name stands for, with a clear error for unknown names."""
-    aliases = PEARL.policy_aliases if algo in PEARL_ALGORITHMS else SAC.policy_aliases
+    algorithm = PEARL if algo in PEARL_ALGORITHMS else RL2 if algo == "rl2" else SAC
+    aliases = algorithm.policy_aliases
     if policy not in aliases:
         raise ConfigError(f"Unknown policy {policy!r} for {algo}; allowed: {', '.join(aliases)}.")
     cls = aliases[policy]
     # RBFContextPolicy only changes ContextPolicy's default transform; its arguments are ContextPolicy's.
-    return ContextPolicy if algo in PEARL_ALGORITHMS else cls
+    # RL2's GRU policy takes the arguments of sb3-contrib's recurrent policy, its parent.
+    if algo in PEARL_ALGORITHMS:
+        return ContextPolicy
+    return RecurrentActorCriticPolicy if issubclass(cls, GRUActorCriticPolicy) else cls
 
 
 def check_policy_kwargs(algo: str, policy: Any, policy_kwargs: Any) -> None:
@@ -257,6 +269,8 @@ def check_constructible(config: RunConfig) -> None:
     try:
         if config.algo in PEARL_ALGORITHMS:
             PEARL(env=env, _init_setup_model=False, **kwargs)
+        elif config.algo == "rl2":
+            RL2(env=env, _init_setup_model=False, **kwargs)
         elif config.algo in MULTITASK_ALGORITHMS:
             check_task_protocol(env)
             sac_kwargs, task_set = split_multitask(kwargs)
@@ -294,6 +308,8 @@ def constructor_kwargs(config: RunConfig) -> dict[str, Any]:
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
     kwargs["policy_kwargs"] = policy_kwargs
+    if config.algo == "rl2":
+        kwargs["n_explore_steps"] = config.n_explore_steps
     return kwargs
 
 
@@ -395,6 +411,23 @@ def train(
     """Train (or, with ``resume``, continue) the run in ``run_dir``; returns ``run_dir``."""
     if config.algo in PEARL_ALGORITHMS:
         train_pearl(config, run_dir, progress, verbose, callbacks or [], resume)
+    elif config.algo == "rl2":
+        train_rl2(
+            config.make_env,
+            constructor_kwargs(config),
+            n_timesteps=config.n_timesteps,
+            eval_freq=config.eval_freq,
+            save_freq=config.save_freq,
+            seed=config.seed,
+            run_dir=run_dir,
+            device=config.device,
+            progress=progress,
+            verbose=verbose,
+            callbacks=callbacks,
+            resume=resume,
+            eval_seed=EVAL_SEED,
+        )
+        shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
     elif config.algo in MULTITASK_ALGORITHMS:
         train_multitask_sac(
             config.algo,

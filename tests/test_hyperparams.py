@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pathlib
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
@@ -183,3 +184,15 @@ def test_replay_buffers_fit_in_memory(scale, limit_gb):
         hyperparams = config.hyperparams
         gigabytes = hyperparams["n_train_tasks"] * hyperparams["buffer_size"] * obs_dim * 4 / 1e9
         assert gigabytes <= limit_gb, (env_id, gigabytes)
+
+
+@pytest.mark.parametrize("scale", ["cpu", "paper"])
+def test_rl2_matches_pearls_tasks_and_budget_and_rolls_out_whole_trials(scale):
+    for env_id in ENV_IDS:
+        pearl = resolve_config("rbf_pearl", env_id, scale=scale)
+        rl2 = resolve_config("rl2", env_id, scale=scale)
+        for key in ("n_train_tasks", "n_test_tasks", "task_seed"):
+            assert rl2.hyperparams[key] == pearl.hyperparams[key], (env_id, key)
+        assert rl2.n_timesteps == pearl.n_timesteps, env_id
+        trial = rl2.n_explore_steps + gym.spec(env_id).max_episode_steps
+        assert rl2.hyperparams["n_steps"] % trial == 0, env_id

@@ -26,6 +26,7 @@ from sb3_pearl.experiment import (
 )
 from sb3_pearl.hyperparams import ConfigError, parse_overrides
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF
+from sb3_pearl.rl2 import RL2
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 import train
@@ -62,6 +63,17 @@ TINY_ARGS = {
         algo: (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "n_train_tasks:3"])
         for algo in ("oracle_sac", "blind_sac")
     },
+    "rl2": (
+        ["-n", "80", "--eval-freq", "40", "--n-explore-steps", "20"],
+        [
+            "n_train_tasks:3",
+            "n_test_tasks:2",
+            "n_steps:40",
+            "batch_size:20",
+            "n_epochs:1",
+            "policy_kwargs.lstm_hidden_size:8",
+        ],
+    ),
 }
 
 
@@ -77,7 +89,7 @@ def tiny_config(algo: str = "vanilla_pearl", **kwargs):
     cli_args, params = TINY_ARGS[algo]
     n_timesteps = int(cli_args[1])
     eval_freq = int(cli_args[3]) if "--eval-freq" in cli_args else None
-    explore = {"n_explore_steps": 20} if algo in PEARL_ALGORITHMS else {}
+    explore = {"n_explore_steps": 20} if algo in (*PEARL_ALGORITHMS, "rl2") else {}
     return resolve_config(
         algo,
         ENV_ID,
@@ -113,6 +125,10 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
         assert sorted(path.name for path in (run_dir / "tasks").iterdir()) == ["task_00", "task_01"]
     else:
         assert list(evaluations["timesteps"]) == [40, 80]
+    if algo == "rl2":
+        model = RL2.load(run_dir / "model.zip")
+        assert model.num_timesteps == 80 and model.n_explore_steps == 20
+        assert evaluations["ep_lengths"].tolist() == [[20, 20], [20, 20]]  # the evaluation episodes
     if algo in ("oracle_sac", "blind_sac"):
         model = SAC.load(run_dir / "model.zip")
         # The oracle observes the goal besides the position; the task-blind SAC only the position.
@@ -139,6 +155,25 @@ def test_multitask_sac_resumes_from_its_last_checkpoint(tmp_path):
     with np.load(killed / "evaluations.npz") as evaluations:
         assert list(evaluations["timesteps"]) == [40, 80]
     assert not (killed / "checkpoint").exists()
+
+
+def test_rl2_resumes_from_its_last_checkpoint(tmp_path):
+    config = tiny_config("rl2", save_freq=40)
+
+    class CrashAfterSteps(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps == 60:
+                raise KeyboardInterrupt("simulated kill")
+            return True
+
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps()])
+    killed = tmp_path / "rl2" / "SocialRL-PointRobot-v0_1"
+    assert RL2.load(killed / "checkpoint" / "model.zip").num_timesteps == 40  # the first rollout's end
+    resume(killed, verbose=0)
+    assert RL2.load(killed / "model.zip").num_timesteps == 80
+    with np.load(killed / "evaluations.npz") as evaluations:
+        assert list(evaluations["timesteps"]) == [40, 80]
 
 
 def test_run_folders_count_up(tmp_path):
