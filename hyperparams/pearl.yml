@@ -28,7 +28,9 @@ default:
   n_extra_posterior_steps: 200
   gradient_steps: 500
   eval_freq: 5
+  precision: bf16               # bf16 learns like fp32 here (docs/performance.md) in 0.6-0.8x the step time
   paper:
+    precision: fp32             # bf16 parity is measured at the cpu scale only
     buffer_size: 100000
     policy_kwargs:
       net_arch: [300, 300, 300]
