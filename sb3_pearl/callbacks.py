@@ -158,7 +158,18 @@ class MetaEvalCallback(IterationCallback):
         if iteration % self.eval_freq != 0:
             return True
         tasks = self.model.test_tasks if self.tasks is None else self.tasks
-        returns, lengths = evaluate_meta(
+        returns, lengths = self.evaluate_tasks(tasks)
+        self.evaluations.append(self.num_timesteps, iteration, returns, lengths)
+        record_evaluation(self, returns, f"Meta-test at {self.num_timesteps} steps", "meta_return")
+        if self.log_path is not None:
+            self.evaluations.save(self.log_path)
+        return True
+
+    def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
+        """The meta-test on ``tasks``: ``(returns, lengths)``, each ``[n_tasks, n_eval_episodes]``.
+
+        Other iteration-based meta-learners (MAML-PPO) override this with their own adaptation."""
+        return evaluate_meta(
             self.model,
             self.eval_env,
             tasks,
@@ -167,11 +178,6 @@ class MetaEvalCallback(IterationCallback):
             posterior=self.posterior,
             seed=self.seed,
         )
-        self.evaluations.append(self.num_timesteps, iteration, returns, lengths)
-        record_evaluation(self, returns, f"Meta-test at {self.num_timesteps} steps", "meta_return")
-        if self.log_path is not None:
-            self.evaluations.save(self.log_path)
-        return True
 
     def continue_from(self, path: str, max_timesteps: int) -> int:
         """See :meth:`EvaluationLog.continue_from`."""

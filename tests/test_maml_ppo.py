@@ -5,7 +5,10 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pearl import TaskProtocolError
 from sb3_pearl.maml_ppo import (
@@ -90,6 +93,21 @@ def test_adapt_is_reproducible_and_leaves_the_global_random_state(model, point_e
     assert all(th.equal(first[name], second[name]) for name in first)
     other = model.adapt(point_env, n_steps=50, seed=8)
     assert any(not th.equal(first[name], other[name]) for name in first)
+
+
+def test_two_inner_steps_are_two_steps_on_the_same_data(point_env):
+    batch = random_batch()
+    one_step, two_steps = (MAMLPPO("MlpPolicy", point_env, **tiny_maml_kwargs(n_inner_steps=n)) for n in (1, 2))
+    theta = {name: parameter.detach() for name, parameter in one_step._meta_parameters().items()}
+    once = one_step._inner_update(theta, batch, one_step._advantages(batch), create_graph=False)
+    twice = two_steps._inner_update(theta, batch, two_steps._advantages(batch), create_graph=False)
+    for task in range(3):
+        task_batch = EpisodeBatch(*(tensor[task : task + 1] for tensor in vars(batch).values()))
+        start = {name: value[task] for name, value in once.items()}
+        again = one_step._inner_update(start, task_batch, one_step._advantages(task_batch), create_graph=False)
+        for name in theta:
+            th.testing.assert_close(twice[name][task], again[name][0])
+    assert any(not th.allclose(once[name], twice[name]) for name in theta)
 
 
 def test_inner_step_is_the_policy_gradient_step(model):
@@ -354,3 +372,37 @@ def test_bad_adapt_arguments(model, point_env):
         model.adapt(point_env, n_steps=0)
     with pytest.raises(ValueError, match="differ from the model's"):
         model.adapt(gym.make("MountainCarContinuous-v0"), n_steps=5)
+
+
+# -- learning -------------------------------------------------------------------------------------------------
+def unadapted_returns(model: MAMLPPO, tasks: list, seed: int) -> np.ndarray:
+    """One deterministic episode per task with theta, from the same resets as evaluate_maml's episodes."""
+    env = DummyVecEnv([lambda: Monitor(gym.make(POINT))])
+    returns = []
+    for index, task in enumerate(tasks):
+        env.env_method("set_task", task)
+        env.seed(seed + index)
+        returns.append(evaluate_policy(model, env, n_eval_episodes=1, return_episode_rewards=True)[0][0])
+    return np.array(returns)
+
+
+def test_adaptation_learns_on_the_point_robot():
+    # 20 meta-iterations of 10 tasks x (5 + 5) episodes: 40k steps, about 15 s on one core. Measured with
+    # seed 0: untrained -23.4, adapted -11.5, unadapted -16.5 (random -24, task-blind -16, oracle -6);
+    # seeds 1 and 2: adapted above unadapted by 5.2 and 3.9.
+    model = MAMLPPO(
+        "MlpPolicy",
+        gym.make(POINT),
+        meta_batch_size=10,
+        n_inner_episodes=5,
+        n_train_tasks=50,
+        learning_rate=3e-3,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32, 32], log_std_init=-0.5),
+    )
+    untrained, _ = evaluate_maml(model, gym.make(POINT), model.test_tasks, n_explore_steps=200, seed=0)
+    model.learn(total_timesteps=40_000)
+    adapted, _ = evaluate_maml(model, gym.make(POINT), model.test_tasks, n_explore_steps=200, seed=0)
+    unadapted = unadapted_returns(model, model.test_tasks, seed=0)
+    assert adapted.mean() > untrained.mean() + 5
+    assert adapted.mean() > unadapted.mean() + 2

@@ -42,7 +42,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 from torch.func import functional_call, grad, vmap
 
-from sb3_pearl.callbacks import EvaluationLog, IterationCallback, iteration_callbacks, record_evaluation
+from sb3_pearl.callbacks import MetaEvalCallback, iteration_callbacks
 from sb3_pearl.maml_ppo.baselines import discounted_returns, fit_linear_baseline, generalized_advantages
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
@@ -708,12 +708,11 @@ def evaluate_maml(
     return returns, lengths
 
 
-class MAMLEvalCallback(IterationCallback):
+class MAMLEvalCallback(MetaEvalCallback):
     """Run :func:`evaluate_maml` every ``eval_freq`` meta-iterations and record the results.
 
-    Writes ``evaluations.npz`` in ``log_path`` (layout: :class:`~sb3_pearl.callbacks.EvaluationLog`, the same
-    as PEARL's :class:`~sb3_pearl.callbacks.MetaEvalCallback`). Logs ``eval/mean_meta_return`` and
-    ``eval/std_meta_return``.
+    :class:`~sb3_pearl.callbacks.MetaEvalCallback` with MAML's adaptation (the inner step on the
+    exploration steps) in place of PEARL's: the same ``evaluations.npz`` layout and logged keys.
 
     :param eval_env: env with the task protocol used for evaluation (not the training env).
     :param eval_freq: meta-iterations between evaluations; default 1.
@@ -736,26 +735,16 @@ class MAMLEvalCallback(IterationCallback):
         seed: int | None = 0,
         verbose: int = 1,
     ):
-        super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq must be >= 1 (meta-iterations), got {eval_freq}.")
         if n_explore_steps < 1:
             raise ValueError(f"n_explore_steps must be >= 1, got {n_explore_steps}.")
-        self.eval_env = eval_env
-        self.eval_freq = eval_freq
-        self.n_explore_steps = n_explore_steps
-        self.n_eval_episodes = n_eval_episodes
-        self.tasks = tasks
-        self.log_path = log_path
-        self.seed = seed
-        self.evaluations = EvaluationLog()
+        super().__init__(
+            eval_env, eval_freq, n_explore_steps, n_eval_episodes, tasks, log_path, seed=seed, verbose=verbose
+        )
 
-    def _on_iteration_end(self) -> bool:
-        iteration = self.model.n_iterations
-        if iteration % self.eval_freq != 0:
-            return True
-        tasks = self.model.test_tasks if self.tasks is None else self.tasks
-        returns, lengths = evaluate_maml(
+    def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
+        return evaluate_maml(
             self.model,
             self.eval_env,
             tasks,
@@ -763,12 +752,3 @@ class MAMLEvalCallback(IterationCallback):
             seed=self.seed,
             n_eval_episodes=self.n_eval_episodes,
         )
-        self.evaluations.append(self.num_timesteps, iteration, returns, lengths)
-        record_evaluation(self, returns, f"Meta-test at {self.num_timesteps} steps", "meta_return")
-        if self.log_path is not None:
-            self.evaluations.save(self.log_path)
-        return True
-
-    def continue_from(self, path: str, max_timesteps: int) -> int:
-        """See :meth:`sb3_pearl.callbacks.EvaluationLog.continue_from`."""
-        return self.evaluations.continue_from(path, max_timesteps)
