@@ -37,6 +37,7 @@ from sb3_pearl.checkpoints import (
     load_rng_states,
 )
 from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plain, read_hyperparams_file, resolve_entry
+from sb3_pearl.maml_ppo import MAMLPPO, MAMLEvalCallback
 from sb3_pearl.multitask_sac import (
     MULTITASK_ALGORITHMS,
     MULTITASK_DEFAULTS,
@@ -55,7 +56,9 @@ from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
 
 PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
 SAC_ALGORITHMS = ("sac200", "sac")
-ON_POLICY_ALGORITHMS = ("rl2",)
+ON_POLICY_ALGORITHMS = ("rl2", "maml_ppo")
+# Algorithms that train in iterations (IterationCallback events, checkpoints at iteration ends).
+ITERATIVE_ALGORITHMS = (*PEARL_ALGORITHMS, "maml_ppo")
 ALGORITHMS = (*PEARL_ALGORITHMS, *SAC_ALGORITHMS, *MULTITASK_ALGORITHMS, *ON_POLICY_ALGORITHMS)
 HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
 # Algorithms that share another's hyperparameter file (the oracle and the task-blind SAC differ only in
@@ -132,9 +135,16 @@ def check_env_id(env_id: str) -> None:
         ) from error
 
 
+def algorithm_class(algo: str) -> type:
+    """The class that trains ``algo``."""
+    if algo in PEARL_ALGORITHMS:
+        return PEARL
+    return {"rl2": RL2, "maml_ppo": MAMLPPO}.get(algo, SAC)
+
+
 def constructor_defaults(algo: str) -> dict[str, Any]:
     """The constructor arguments a hyperparameter file may set for ``algo``, with their defaults."""
-    cls = PEARL if algo in PEARL_ALGORITHMS else RL2 if algo == "rl2" else SAC
+    cls = algorithm_class(algo)
     # RL2 passes every RecurrentPPO argument on through **kwargs.
     classes = (cls, *cls.__mro__[1:2]) if cls is RL2 else (cls,)
     defaults = {
@@ -154,8 +164,7 @@ def constructor_defaults(algo: str) -> dict[str, Any]:
 
 def policy_class(algo: str, policy: Any) -> type:
     """The policy class a ``policy`` name stands for, with a clear error for unknown names."""
-    algorithm = PEARL if algo in PEARL_ALGORITHMS else RL2 if algo == "rl2" else SAC
-    aliases = algorithm.policy_aliases
+    aliases = algorithm_class(algo).policy_aliases
     if policy not in aliases:
         raise ConfigError(f"Unknown policy {policy!r} for {algo}; allowed: {', '.join(aliases)}.")
     cls = aliases[policy]
@@ -227,7 +236,7 @@ def resolve_config(
         if key not in run_values:
             raise ConfigError(f"{path} sets no {key!r} for {env_id} (neither in its entry nor in 'default').")
     positive_int("n_timesteps", run_values["n_timesteps"])
-    default_eval_freq = 1 if algo in PEARL_ALGORITHMS else max(1, int(run_values["n_timesteps"]) // 20)
+    default_eval_freq = 1 if algo in ITERATIVE_ALGORITHMS else max(1, int(run_values["n_timesteps"]) // 20)
     run_values.setdefault("eval_freq", default_eval_freq)
     positive_int("eval_freq", run_values["eval_freq"])
     policy_kwargs = run_values.get("policy_kwargs") or {}
@@ -269,8 +278,8 @@ def check_constructible(config: RunConfig) -> None:
     try:
         if config.algo in PEARL_ALGORITHMS:
             PEARL(env=env, _init_setup_model=False, **kwargs)
-        elif config.algo == "rl2":
-            RL2(env=env, _init_setup_model=False, **kwargs)
+        elif config.algo in ON_POLICY_ALGORITHMS:
+            algorithm_class(config.algo)(env=env, _init_setup_model=False, **kwargs)
         elif config.algo in MULTITASK_ALGORITHMS:
             check_task_protocol(env)
             sac_kwargs, task_set = split_multitask(kwargs)
@@ -409,8 +418,8 @@ def train(
     resume: bool = False,
 ) -> pathlib.Path:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; returns ``run_dir``."""
-    if config.algo in PEARL_ALGORITHMS:
-        train_pearl(config, run_dir, progress, verbose, callbacks or [], resume)
+    if config.algo in ITERATIVE_ALGORITHMS:
+        train_iterative(config, run_dir, progress, verbose, callbacks or [], resume)
     elif config.algo == "rl2":
         train_rl2(
             config.make_env,
@@ -463,37 +472,40 @@ def train(
     return run_dir
 
 
-def train_pearl(
+def train_iterative(
     config: RunConfig,
     run_dir: pathlib.Path,
     progress: bool,
     verbose: int,
     callbacks: list[BaseCallback],
     resume: bool,
-) -> PEARL:
-    """Meta-train a PEARL variant with meta-tests every ``eval_freq`` and checkpoints every ``save_freq``."""
+) -> PEARL | MAMLPPO:
+    """Meta-train a PEARL variant or MAML-PPO (both iterate: collect on a few tasks, then update) with
+    meta-tests every ``eval_freq`` iterations and checkpoints every ``save_freq``."""
+    algorithm = MAMLPPO if config.algo == "maml_ppo" else PEARL
+    off_policy = algorithm is PEARL
     env = config.make_env()
-    checkpoint = find_checkpoint(run_dir / CHECKPOINT_DIR) if resume else None
+    checkpoint = find_checkpoint(run_dir / CHECKPOINT_DIR, with_buffer=off_policy) if resume else None
     rng_states = None
     if checkpoint is not None:
-        model = PEARL.load(checkpoint / MODEL_FILE, env=env, device=config.device)
-        model.load_replay_buffer(checkpoint / BUFFER_FILE)
+        model = algorithm.load(checkpoint / MODEL_FILE, env=env, device=config.device)
+        if off_policy:
+            model.load_replay_buffer(checkpoint / BUFFER_FILE)
         rng_states = load_rng_states(checkpoint)
     else:
         # A fresh start (or a resume before the first checkpoint) leaves nothing of an earlier attempt.
         for stale in (PROGRESS_FILE, EVALUATIONS_FILE):
             (run_dir / stale).unlink(missing_ok=True)
-        model = PEARL(env=env, seed=config.seed, device=config.device, verbose=verbose, **constructor_kwargs(config))
+        kwargs = constructor_kwargs(config)
+        model = algorithm(env=env, seed=config.seed, device=config.device, verbose=verbose, **kwargs)
     model.set_logger(make_run_logger(run_dir, verbose=verbose))
-    evaluation = MetaEvalCallback(
-        config.make_env(),
-        eval_freq=config.eval_freq,
-        n_explore_steps=config.n_explore_steps,
-        log_path=str(run_dir),
-        posterior=config.eval_posterior,
-        seed=EVAL_SEED,
-        verbose=verbose,
-    )
+    evaluation_settings = {"n_explore_steps": config.n_explore_steps, "log_path": str(run_dir), "verbose": verbose}
+    if off_policy:
+        evaluation = MetaEvalCallback(
+            config.make_env(), config.eval_freq, posterior=config.eval_posterior, seed=EVAL_SEED, **evaluation_settings
+        )
+    else:
+        evaluation = MAMLEvalCallback(config.make_env(), config.eval_freq, seed=EVAL_SEED, **evaluation_settings)
     if checkpoint is not None:
         evaluation.continue_from(str(run_dir / EVALUATIONS_FILE), model.num_timesteps)
         truncate_progress(run_dir / PROGRESS_FILE, model.num_timesteps)

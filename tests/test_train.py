@@ -26,6 +26,7 @@ from sb3_pearl.experiment import (
 )
 from sb3_pearl.hyperparams import ConfigError, parse_overrides
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF
+from sb3_pearl.maml_ppo import MAMLPPO
 from sb3_pearl.rl2 import RL2
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
@@ -63,6 +64,17 @@ TINY_ARGS = {
         algo: (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "n_train_tasks:3"])
         for algo in ("oracle_sac", "blind_sac")
     },
+    "maml_ppo": (
+        ["-n", "160", "--eval-freq", "1", "--n-explore-steps", "20"],
+        [
+            "n_train_tasks:4",
+            "n_test_tasks:2",
+            "meta_batch_size:2",
+            "n_inner_episodes:1",
+            "n_outer_epochs:1",
+            "policy_kwargs.net_arch:[8]",
+        ],
+    ),
     "rl2": (
         ["-n", "80", "--eval-freq", "40", "--n-explore-steps", "20"],
         [
@@ -89,7 +101,7 @@ def tiny_config(algo: str = "vanilla_pearl", **kwargs):
     cli_args, params = TINY_ARGS[algo]
     n_timesteps = int(cli_args[1])
     eval_freq = int(cli_args[3]) if "--eval-freq" in cli_args else None
-    explore = {"n_explore_steps": 20} if algo in (*PEARL_ALGORITHMS, "rl2") else {}
+    explore = {"n_explore_steps": 20} if algo in (*PEARL_ALGORITHMS, "rl2", "maml_ppo") else {}
     return resolve_config(
         algo,
         ENV_ID,
@@ -123,6 +135,10 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
     elif algo == "sac200":
         assert list(evaluations["timesteps"]) == [60]
         assert sorted(path.name for path in (run_dir / "tasks").iterdir()) == ["task_00", "task_01"]
+    elif algo == "maml_ppo":
+        # 2 tasks x (1 + 1) episodes of 20 steps per iteration; a meta-test after each.
+        assert list(evaluations["timesteps"]) == [80, 160]
+        assert MAMLPPO.load(run_dir / "model.zip").n_iterations == 2
     else:
         assert list(evaluations["timesteps"]) == [40, 80]
     if algo == "rl2":
@@ -155,6 +171,24 @@ def test_multitask_sac_resumes_from_its_last_checkpoint(tmp_path):
     with np.load(killed / "evaluations.npz") as evaluations:
         assert list(evaluations["timesteps"]) == [40, 80]
     assert not (killed / "checkpoint").exists()
+
+
+def test_maml_ppo_resumes_where_the_killed_run_stopped(tmp_path):
+    config = tiny_config("maml_ppo", save_freq=1)
+    straight = run(config, tmp_path / "straight", verbose=0)
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashAfterIteration(1)])
+    killed = tmp_path / "killed" / "maml_ppo" / "SocialRL-PointRobot-v0_1"
+    assert MAMLPPO.load(killed / "checkpoint" / "model.zip").n_iterations == 1
+    resume(killed, verbose=0)
+    resumed_model, straight_model = MAMLPPO.load(killed / "model.zip"), MAMLPPO.load(straight / "model.zip")
+    assert resumed_model.num_timesteps == straight_model.num_timesteps == 160
+    for (name, resumed), straight_parameter in zip(
+        resumed_model.policy.state_dict().items(), straight_model.policy.state_dict().values(), strict=True
+    ):
+        assert th.equal(resumed, straight_parameter), name
+    with np.load(killed / "evaluations.npz") as resumed, np.load(straight / "evaluations.npz") as uninterrupted:
+        np.testing.assert_array_equal(resumed["task_returns"], uninterrupted["task_returns"])
 
 
 def test_rl2_resumes_from_its_last_checkpoint(tmp_path):
