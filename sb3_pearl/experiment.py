@@ -345,8 +345,13 @@ def new_run_dir(log_folder: str | pathlib.Path, algo: str, env_id: str) -> pathl
 
 
 def same_config(a: RunConfig, b: RunConfig) -> bool:
-    """Whether two configurations describe the same run (compared as the plain data config.yml holds)."""
-    return plain(dataclasses.asdict(a)) == plain(dataclasses.asdict(b))
+    """Whether two configurations describe the same run: every value equal (as the plain data config.yml
+    holds) but the device, which says where a run trains, not what it is."""
+
+    def identity(config: RunConfig) -> dict[str, Any]:
+        return {key: value for key, value in plain(dataclasses.asdict(config)).items() if key != "device"}
+
+    return identity(a) == identity(b)
 
 
 def find_run(log_folder: str | pathlib.Path, config: RunConfig) -> pathlib.Path | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import sys
 
@@ -309,6 +310,7 @@ def test_continue_skips_finished_runs_resumes_killed_ones_and_starts_missing_one
     killed = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
     assert find_run(tmp_path, config) == killed
     assert find_run(tmp_path, other_seed) is None  # another seed is another run
+    assert find_run(tmp_path, dataclasses.replace(config, device="cpu")) == killed  # the device is not the run
 
     assert run_or_continue(config, tmp_path, verbose=0) == (killed, "resumed")
     assert PEARL.load(killed / "model.zip").num_timesteps == config.n_timesteps
