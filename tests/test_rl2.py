@@ -144,3 +144,17 @@ def test_bad_arguments_are_errors(kwargs, message):
 def test_envs_without_the_task_protocol_are_rejected():
     with pytest.raises(TypeError, match="task protocol"):
         RL2("GRUPolicy", gym.make("Pendulum-v1"))
+
+
+@pytest.mark.slow
+def test_rl2_learns_something_on_the_point_robot():
+    """40,000 steps (about 4 minutes on one idle core): measured -24.1 untrained, -21.7 trained, seed 0."""
+    th.set_num_threads(1)
+    model = RL2(
+        "GRUPolicy", gym.make(ENV_ID), seed=0, n_train_tasks=40, n_explore_steps=40, n_steps=600, batch_size=150,
+        n_epochs=10, learning_rate=1e-3, policy_kwargs={"lstm_hidden_size": 64, "net_arch": []},
+    )  # fmt: skip
+    untrained, _ = evaluate_rl2(model, gym.make(ENV_ID), model.test_tasks, seed=0)
+    model.learn(40_000)
+    trained, _ = evaluate_rl2(model, gym.make(ENV_ID), model.test_tasks, seed=0)
+    assert trained.mean() > untrained.mean() + 1.0
