@@ -52,6 +52,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
     parser.add_argument("--progress", action="store_true", help="show a progress bar (tqdm and rich)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue a killed run from its folder")
+    parser.add_argument(
+        "--frozen-encoder",
+        metavar="RUN_DIR",
+        help="PEARL: train fresh actor and critics on the (frozen) context encoder of a finished PEARL run",
+    )
     parser.add_argument("--n-threads", type=int, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("-v", "--verbose", type=int, default=1, help="0: quiet, 1: logs (default)")
     return parser
@@ -70,7 +75,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume is not None:
             given = [
                 name
-                for name in ("algo", "env", "n_timesteps", "eval_freq", "save_freq", "conf_file", "precision")
+                for name in (
+                    "algo",
+                    "env",
+                    "n_timesteps",
+                    "eval_freq",
+                    "save_freq",
+                    "conf_file",
+                    "precision",
+                    "frozen_encoder",
+                )
                 if getattr(args, name) is not None
             ]
             if given or args.hyperparams:
@@ -98,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             n_explore_steps=args.n_explore_steps,
             eval_posterior=args.eval_posterior,
             device=args.device,
+            frozen_encoder=args.frozen_encoder,
         )
         run(config, args.log_folder, command=command, progress=args.progress, verbose=args.verbose)
     except (ConfigError, TaskProtocolError) as error:

@@ -96,6 +96,7 @@ class RunConfig:
     :param n_explore_steps: meta-test exploration steps with z from the prior.
     :param eval_posterior: ``"mean"`` (the paper's) or ``"product"``, see :meth:`sb3_pearl.PEARL.adapt`.
     :param device: torch device.
+    :param frozen_encoder: PEARL: the run folder whose encoder this run copies and keeps frozen, or None.
     """
 
     algo: str
@@ -110,6 +111,7 @@ class RunConfig:
     n_explore_steps: int = 200
     eval_posterior: str = "mean"
     device: str = "auto"
+    frozen_encoder: str | None = None
 
     def make_env(self) -> gym.Env:
         """A fresh instance of the run's env."""
@@ -208,6 +210,7 @@ def resolve_config(
     n_explore_steps: int = 200,
     eval_posterior: str = "mean",
     device: str = "auto",
+    frozen_encoder: str | pathlib.Path | None = None,
 ) -> RunConfig:
     """A run's configuration from ``hyperparams/<algo>.yml`` (or ``conf_file``), the scale and overrides.
 
@@ -246,6 +249,9 @@ def resolve_config(
         raise ConfigError(f"env_kwargs must be a mapping, got {env_kwargs!r}.")
     # config.yml records every constructor argument, the defaults included.
     hyperparams = {**defaults, **hyperparams, "policy": run_values["policy"], "policy_kwargs": policy_kwargs}
+    if frozen_encoder is not None:
+        frozen_encoder = str(check_encoder_source(algo, env_id, hyperparams, frozen_encoder))
+        hyperparams["freeze_encoder"] = True
     save_freq = run_values["eval_freq"] if save_freq is None else save_freq
     if int(save_freq) != save_freq or save_freq < 0:
         raise ConfigError(f"save_freq must be an integer >= 0 (0: no checkpoints), got {save_freq!r}.")
@@ -262,9 +268,39 @@ def resolve_config(
         n_explore_steps=int(n_explore_steps),
         eval_posterior=eval_posterior,
         device=device,
+        frozen_encoder=frozen_encoder,
     )
     check_constructible(config)
     return config
+
+
+ENCODER_SHAPING_KEYS = ("latent_dim", "use_next_obs_in_context")
+
+
+def check_encoder_source(
+    algo: str, env_id: str, hyperparams: dict[str, Any], run_dir: str | pathlib.Path
+) -> pathlib.Path:
+    """The final model of the finished PEARL run ``run_dir``, whose encoder a ``--frozen-encoder`` run of
+    ``algo`` on ``env_id`` with ``hyperparams`` copies; the encoders must have the same shape."""
+    if algo not in PEARL_ALGORITHMS:
+        raise ConfigError(f"--frozen-encoder trains a PEARL variant ({', '.join(PEARL_ALGORITHMS)}), not {algo}.")
+    source = read_config(run_dir)
+    if source.algo not in PEARL_ALGORITHMS:
+        raise ConfigError(f"--frozen-encoder needs a PEARL run; {run_dir} is a {source.algo} run.")
+    if source.env_id != env_id:
+        raise ConfigError(f"--frozen-encoder: {run_dir} was trained on {source.env_id}, this run is on {env_id}.")
+    ours = {key: hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
+    ours["encoder_net_arch"] = hyperparams.get("policy_kwargs", {}).get("encoder_net_arch")
+    theirs = {key: source.hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
+    theirs["encoder_net_arch"] = source.hyperparams["policy_kwargs"].get("encoder_net_arch")
+    if plain(ours) != plain(theirs):
+        raise ConfigError(
+            f"--frozen-encoder: the encoder of {run_dir} has {theirs}, this run's would have {ours}; they must match."
+        )
+    model_file = pathlib.Path(run_dir) / MODEL_FILE
+    if not model_file.is_file():
+        raise ConfigError(f"--frozen-encoder needs a finished run; {run_dir} has no {MODEL_FILE} yet.")
+    return model_file
 
 
 def check_constructible(config: RunConfig) -> None:
@@ -503,6 +539,8 @@ def train_iterative(
             (run_dir / stale).unlink(missing_ok=True)
         kwargs = constructor_kwargs(config)
         model = algorithm(env=env, seed=config.seed, device=config.device, verbose=verbose, **kwargs)
+        if config.frozen_encoder is not None:
+            model.load_encoder(config.frozen_encoder)
     model.set_logger(make_run_logger(run_dir, verbose=verbose))
     evaluation_settings = {"n_explore_steps": config.n_explore_steps, "log_path": str(run_dir), "verbose": verbose}
     if off_policy:

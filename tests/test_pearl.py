@@ -212,3 +212,27 @@ def test_bf16_forward_passes_match_fp32_closely(point_env):
 def test_unknown_precision_is_an_error(point_env):
     with pytest.raises(ValueError, match="allowed: fp32, bf16"):
         PEARL("ContextPolicy", point_env, precision="fp16", **tiny_pearl_kwargs())
+
+
+def test_a_frozen_encoder_does_not_change_while_actor_and_critics_learn(point_env):
+    source = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(seed=1))
+    source.learn(total_timesteps=300)
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(seed=2, freeze_encoder=True))
+    model.load_encoder(source)
+    copied = {name: value.clone() for name, value in model.encoder.state_dict().items()}
+    for name, value in source.encoder.state_dict().items():
+        assert th.equal(copied[name], value), name
+    actor_before = [p.detach().clone() for p in model.actor.parameters()]
+    critic_before = [p.detach().clone() for p in model.critic.parameters()]
+    model.learn(total_timesteps=300)
+    for name, value in model.encoder.state_dict().items():
+        assert th.equal(value, copied[name]), name
+    assert any(not th.equal(b, p) for b, p in zip(actor_before, model.actor.parameters(), strict=True))
+    assert any(not th.equal(b, p) for b, p in zip(critic_before, model.critic.parameters(), strict=True))
+
+
+def test_an_encoder_of_another_shape_is_refused(point_env):
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
+    other = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(latent_dim=3))
+    with pytest.raises(ValueError, match="parameter shapes"):
+        model.load_encoder(other)

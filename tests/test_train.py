@@ -211,6 +211,42 @@ def test_rl2_resumes_from_its_last_checkpoint(tmp_path):
         assert list(evaluations["timesteps"]) == [40, 80]
 
 
+def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
+    assert train_cli(tmp_path / "source", "rbf_pearl") == 0
+    source = tmp_path / "source" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    assert train_cli(tmp_path / "frozen", "pearl", "--frozen-encoder", str(source), "--seed", "1") == 0
+    frozen = tmp_path / "frozen" / "pearl" / "SocialRL-PointRobot-v0_1"
+    config = read_config(frozen)
+    assert config.frozen_encoder == str(source / "model.zip") and config.hyperparams["freeze_encoder"] is True
+    source_encoder = PEARL.load(source / "model.zip").encoder.state_dict()
+    model = PEARL.load(frozen / "model.zip")
+    assert model.freeze_encoder
+    for name, value in model.encoder.state_dict().items():
+        assert th.equal(value, source_encoder[name]), name
+
+
+@pytest.mark.parametrize(
+    ("algo", "extra", "message"),
+    [
+        ("sac200", [], "trains a PEARL variant"),
+        ("rbf_pearl", ["latent_dim:3"], "they must match"),
+        ("rbf_pearl", ["unfinished"], "has no model.zip yet"),
+    ],
+)
+def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, message):
+    assert train_cli(tmp_path / "source", "rbf_pearl") == 0
+    source = tmp_path / "source" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    if extra == ["unfinished"]:
+        (source / "model.zip").unlink()
+        extra = []
+    cli_args, params = TINY_ARGS[algo]
+    argv = ["--algo", algo, "--env", ENV_ID, "-f", str(tmp_path / "frozen"), "-v", "0", *cli_args]
+    with pytest.raises(SystemExit) as error:
+        train.main([*argv, "--frozen-encoder", str(source), "-params", *params, *extra])
+    assert error.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "frozen").exists()
+
+
 def test_run_folders_count_up(tmp_path):
     for _ in range(2):
         assert train_cli(tmp_path, "sac200", "-params", "n_test_tasks:1") == 0

@@ -76,6 +76,9 @@ class PEARL(OffPolicyAlgorithm):
         under ``torch.autocast`` with bfloat16 (AVX-512 BF16 or AMX on CPUs, tensor cores on CUDA); weights, optimizer
         state, log-probabilities, the tanh correction, the KL, losses and targets stay in fp32. Acting
         (collection, ``adapt``, ``predict``) is always fp32.
+    :param freeze_encoder: if True, the context encoder is not trained (no gradient reaches it): fresh actor
+        and critics learn on a fixed task representation, e.g. one copied from another run with
+        :meth:`load_encoder` (the paper's encoder analysis). Default False.
     :param policy_kwargs: policy arguments: ``latent_transform``, ``n_rbf``, ``rbf_trainable``,
         ``rbf_range``, ``net_arch``, ``encoder_net_arch``, ``activation_fn``, ``n_critics``, ...
     :param stats_window_size: episodes averaged in the rollout logs.
@@ -125,6 +128,7 @@ class PEARL(OffPolicyAlgorithm):
         reward_scale: float = 1.0,
         use_next_obs_in_context: bool = False,
         precision: str = "fp32",
+        freeze_encoder: bool = False,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -210,6 +214,7 @@ class PEARL(OffPolicyAlgorithm):
         self.reward_scale = reward_scale
         self.use_next_obs_in_context = use_next_obs_in_context
         self.precision = precision
+        self.freeze_encoder = bool(freeze_encoder)
         self.ent_coef_optimizer: th.optim.Optimizer | None = None
         self.n_iterations = 0
         self.train_tasks: list = []
@@ -269,6 +274,8 @@ class PEARL(OffPolicyAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         self._create_aliases()
+        if self.freeze_encoder:
+            self.encoder.requires_grad_(False)
         self._convert_train_freq()
         if self.target_entropy == "auto":
             self.target_entropy = -float(np.prod(self.action_space.shape))
@@ -476,7 +483,8 @@ class PEARL(OffPolicyAlgorithm):
             self.encoder.optimizer.zero_grad()
             encoder_critic_loss.backward()
             self.critic.optimizer.step()
-            self.encoder.optimizer.step()
+            if not self.freeze_encoder:
+                self.encoder.optimizer.step()
 
             # Critic weights are frozen for the actor loss: their gradients would be discarded anyway.
             for parameter in critic_parameters:
@@ -575,6 +583,23 @@ class PEARL(OffPolicyAlgorithm):
                 f"The env's spaces ({env.observation_space}, {env.action_space}) differ from the model's "
                 f"({self.observation_space}, {self.action_space})."
             )
+
+    def load_encoder(self, source: PEARL | str | pathlib.Path) -> None:
+        """Copy the context encoder of another PEARL model (or of the model saved at ``source``) into this one.
+
+        :raises ValueError: if the encoders differ in shape (context dimension, layers, latent dimension).
+        """
+        encoder = (source if isinstance(source, PEARL) else PEARL.load(source, device=self.device)).encoder
+        ours, theirs = self.encoder.state_dict(), encoder.state_dict()
+        shapes = {name: tuple(value.shape) for name, value in ours.items()}
+        their_shapes = {name: tuple(value.shape) for name, value in theirs.items()}
+        if shapes != their_shapes:
+            raise ValueError(
+                f"The source's encoder has the parameter shapes {their_shapes}, this model's {shapes}: the "
+                "context (observation and action dims, use_next_obs_in_context), encoder_net_arch and "
+                "latent_dim must match."
+            )
+        self.encoder.load_state_dict(theirs)
 
     # -- saving -----------------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
