@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -234,4 +235,19 @@ class PeriodicEvalCallback(BaseCallback):
             record_evaluation(self, returns, f"Test tasks at {self.num_timesteps} steps", self.label)
             self.evaluations.save(self.log_path)
             self.next_evaluation = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
+        return True
+
+
+class ProcessTimeCallback(BaseCallback):
+    """Log ``time/cpu_seconds``: the CPU time this process has spent since training started.
+
+    Wall time (SB3's ``time/time_elapsed``) grows when other runs share the cores; CPU time measures the
+    compute a run took. It counts from this process's start of training (a resumed run counts afresh).
+    """
+
+    def _on_training_start(self) -> None:
+        self.start = time.process_time()
+
+    def _on_step(self) -> bool:
+        self.logger.record("time/cpu_seconds", round(time.process_time() - self.start, 1))
         return True

@@ -27,7 +27,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import envs  # noqa: F401  (registers SocialRL/*-v0)
 import sb3_pearl
-from sb3_pearl.callbacks import MetaEvalCallback
+from sb3_pearl.callbacks import MetaEvalCallback, ProcessTimeCallback
 from sb3_pearl.checkpoints import (
     BUFFER_FILE,
     CHECKPOINT_DIR,
@@ -459,6 +459,7 @@ def train(
     resume: bool = False,
 ) -> pathlib.Path:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; returns ``run_dir``."""
+    callbacks = [*(callbacks or []), ProcessTimeCallback()]
     if config.algo in ITERATIVE_ALGORITHMS:
         train_iterative(config, run_dir, progress, verbose, callbacks or [], resume)
     elif config.algo == "rl2":

@@ -120,6 +120,8 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
     run_dir = tmp_path / algo / "SocialRL-PointRobot-v0_1"
     assert (run_dir / "config.yml").is_file()
     assert (run_dir / "progress.csv").stat().st_size > 0
+    if algo not in ("sac200", "sac"):  # those log one row per test task; each task's own log has it
+        assert "time/cpu_seconds" in (run_dir / "progress.csv").read_text().splitlines()[0]
     assert list(run_dir.glob("events.out.tfevents.*"))
     with np.load(run_dir / "evaluations.npz") as file:
         evaluations = dict(file)
