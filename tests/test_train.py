@@ -439,6 +439,24 @@ def test_plots_render_from_tiny_train_runs(tmp_path):
     assert plots.latents_figure(run_dir).axes
 
 
+def test_trajectory_plot_renders_from_a_tiny_social_navigation_run(tmp_path):
+    from sb3_pearl import plots
+    from sb3_pearl.plots import PlotError
+
+    cli_args, params = TINY_ARGS["rbf_pearl"]
+    argv = ["--algo", "rbf_pearl", "--env", "SocialRL/SocialNavigation-v0", "-f", str(tmp_path), "-v", "0"]
+    assert train.main([*argv, *cli_args, "-params", *params]) == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-SocialNavigation-v0_1"
+    figure = plots.trajectories_figure(run_dir)
+    panels = [axis for axis in figure.axes if axis.get_title()]
+    assert [axis.get_title().split(" (return")[0] for axis in panels] == list(plots.PAPER_WEIGHTS)
+    # Five humans' paths and start markers per panel; the robot's path is a scatter coloured by time step.
+    assert all(len(axis.get_lines()) == 10 and axis.collections for axis in panels)
+    assert train_cli(tmp_path, "rbf_pearl") == 0
+    with pytest.raises(PlotError, match="draws SocialRL/SocialNavigation-v0 runs"):
+        plots.trajectories_figure(tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1")
+
+
 def test_sac_baselines_meet_pearls_meta_test_tasks():
     from sb3_pearl.sac_baselines import meta_test_tasks
 

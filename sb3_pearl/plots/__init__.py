@@ -22,6 +22,8 @@ Subcommands (``python -m sb3_pearl.plots SUBCOMMAND --help``):
 - ``latents``: the adapted z of the training (or test) tasks, coloured by each task's type (see
   :func:`task_colours`).
 - ``rbf``: the RBF Gaussians of one latent dimension of the actor with the tasks' z on them.
+- ``trajectories``: social navigation: the adapted robot's path (coloured by time step) and the humans'
+  paths for the paper's four reward weightings.
 
 Conventions: a run's curve is the mean over meta-test tasks (and episodes) of each evaluation; seeds are
 aligned on the timesteps that all of an algorithm's runs evaluated (runs of different lengths are cut to
@@ -31,8 +33,9 @@ no backend and saving needs no display.
 
 Modules: :mod:`~sb3_pearl.plots.runs` (reading run folders, names and colours, :class:`PlotError`),
 :mod:`~sb3_pearl.plots.curves` (``curves``, ``sac``), :mod:`~sb3_pearl.plots.table` (``table``),
-:mod:`~sb3_pearl.plots.collapse` (``collapse``), :mod:`~sb3_pearl.plots.latents` (``latents``, ``rbf``)
-and :mod:`~sb3_pearl.plots.cli` (the command line that ``python -m`` runs).
+:mod:`~sb3_pearl.plots.collapse` (``collapse``), :mod:`~sb3_pearl.plots.latents` (``latents``, ``rbf``),
+:mod:`~sb3_pearl.plots.trajectories` (``trajectories``) and :mod:`~sb3_pearl.plots.cli` (the command line that
+``python -m`` runs).
 """
 
 from sb3_pearl.plots.cli import build_parser, main
@@ -52,8 +55,10 @@ from sb3_pearl.plots.runs import (
     read_progress,
 )
 from sb3_pearl.plots.table import final_table, iqm_intervals
+from sb3_pearl.plots.trajectories import PAPER_WEIGHTS, trajectories_figure
 
 __all__ = [
+    "PAPER_WEIGHTS",
     "Evaluations",
     "PlotError",
     "TaskColours",
@@ -76,4 +81,5 @@ __all__ = [
     "read_progress",
     "sac_figure",
     "task_colours",
+    "trajectories_figure",
 ]

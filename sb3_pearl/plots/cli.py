@@ -14,6 +14,7 @@ from sb3_pearl.plots.curves import curves_figure, sac_figure
 from sb3_pearl.plots.latents import TASK_SETS, latents_figure, rbf_figure
 from sb3_pearl.plots.runs import PlotError
 from sb3_pearl.plots.table import DEFAULT_BOOTSTRAP_REPS, final_table
+from sb3_pearl.plots.trajectories import trajectories_figure
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     rbf.add_argument("--dim", type=int, default=0, help="latent dimension (0-based)")
     rbf.add_argument("--tasks", choices=TASK_SETS, default="train", help="task set (default: train)")
     rbf.add_argument("--seed", type=int, default=0, help="task i explores with seed SEED + i")
+    trajectories = add("trajectories", "social navigation: adapted episodes for the paper's four reward weightings")
+    trajectories.add_argument("run_dir", metavar="RUN_DIR")
+    trajectories.add_argument("--seed", type=int, default=0, help="seed of the adaptation and the start state")
     return parser
 
 
@@ -72,6 +76,8 @@ def run_command(args: argparse.Namespace) -> Figure | str:
         return collapse_figure(args.run_dirs)
     if args.command == "latents":
         return latents_figure(args.run_dir, args.dims, args.tasks, args.seed)
+    if args.command == "trajectories":
+        return trajectories_figure(args.run_dir, seed=args.seed)
     return rbf_figure(args.run_dir, args.dim, args.tasks, args.seed)
 
 
