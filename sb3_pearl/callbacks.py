@@ -228,6 +228,10 @@ class PeriodicEvalCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self.next_evaluation = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
 
+    def continue_from(self, path: str, max_timesteps: int) -> int:
+        """See :meth:`EvaluationLog.continue_from`."""
+        return self.evaluations.continue_from(path, max_timesteps)
+
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_evaluation:
             returns, lengths = self.evaluate(self.model)

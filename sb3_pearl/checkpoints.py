@@ -124,3 +124,49 @@ class ResumableCheckpointCallback(IterationCallback):
         # After the iteration's evaluation and log row, so that a resumed run repeats neither.
         if self.save_freq > 0 and self.model.n_iterations % self.save_freq == 0:
             save_checkpoint(self.model, self.folder)
+
+
+class StepCheckpointCallback(ResumableCheckpointCallback):
+    """Checkpoint once every ``save_freq`` environment steps (0: never), at the first safe point after
+    them: an episode end (``at="episode_end"``, off-policy SB3 algorithms) or a rollout end
+    (``at="rollout_end"``, on-policy ones, whose rollout would otherwise be lost)."""
+
+    SAFE_POINTS = ("episode_end", "rollout_end")
+
+    def __init__(
+        self,
+        folder: str | pathlib.Path,
+        save_freq: int,
+        rng_states: dict[str, Any] | None = None,
+        at: str = "episode_end",
+    ):
+        super().__init__(folder, save_freq, rng_states)
+        if at not in self.SAFE_POINTS:
+            raise ValueError(f"Unknown checkpoint point {at!r}; allowed: {', '.join(self.SAFE_POINTS)}.")
+        self.at = at
+        self.next_save = save_freq
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._schedule_next()
+
+    def _schedule_next(self) -> None:
+        if self.save_freq > 0:
+            self.next_save = (self.num_timesteps // self.save_freq + 1) * self.save_freq
+
+    def _save_if_due(self) -> None:
+        if self.save_freq > 0 and self.num_timesteps >= self.next_save:
+            save_checkpoint(self.model, self.folder)
+            self._schedule_next()
+
+    def _on_step(self) -> bool:
+        if self.at == "episode_end" and bool(self.locals["dones"][0]):
+            self._save_if_due()
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.at == "rollout_end":
+            self._save_if_due()
+
+    def _on_iteration_logged(self) -> None:
+        pass  # SB3 algorithms have no PEARL iterations

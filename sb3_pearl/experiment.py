@@ -9,10 +9,10 @@ is in progress, ``checkpoint/``. The functions here are what ``train.py`` and ``
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import pathlib
 import platform
-import shutil
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,18 +23,15 @@ import torch as th
 import yaml
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback
 
 import envs  # noqa: F401  (registers SocialRL/*-v0)
 import sb3_pearl
 from sb3_pearl.callbacks import MetaEvalCallback, ProcessTimeCallback
 from sb3_pearl.checkpoints import (
-    BUFFER_FILE,
     CHECKPOINT_DIR,
     MODEL_FILE,
     ResumableCheckpointCallback,
-    find_checkpoint,
-    load_rng_states,
 )
 from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plain, read_hyperparams_file, resolve_entry
 from sb3_pearl.maml_ppo import MAMLPPO, MAMLEvalCallback
@@ -49,7 +46,7 @@ from sb3_pearl.pearl import PEARL, ContextPolicy
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl.rl2 import RL2, GRUActorCriticPolicy
 from sb3_pearl.rl2.training import train_rl2
-from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
+from sb3_pearl.run_training import EVALUATIONS_FILE, train_in_run_folder
 from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
 from sb3_pearl.task_wrappers import TaskEncodingWrapper
 from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
@@ -65,7 +62,6 @@ HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
 # what they observe); every other algorithm reads hyperparams/<algo>.yml.
 HYPERPARAMS_FILES = {"oracle_sac": "multitask_sac", "blind_sac": "multitask_sac"}
 CONFIG_FILE = "config.yml"
-EVALUATIONS_FILE = "evaluations.npz"
 # Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
 SET_BY_TRAIN_PY = {
     "env": "the env comes from --env",
@@ -462,8 +458,9 @@ def train(
     callbacks = [*(callbacks or []), ProcessTimeCallback()]
     if config.algo in ITERATIVE_ALGORITHMS:
         train_iterative(config, run_dir, progress, verbose, callbacks or [], resume)
-    elif config.algo == "rl2":
-        train_rl2(
+    elif config.algo in ("rl2", *MULTITASK_ALGORITHMS):
+        trainer = train_rl2 if config.algo == "rl2" else functools.partial(train_multitask_sac, config.algo)
+        trainer(
             config.make_env,
             constructor_kwargs(config),
             n_timesteps=config.n_timesteps,
@@ -478,25 +475,6 @@ def train(
             resume=resume,
             eval_seed=EVAL_SEED,
         )
-        shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
-    elif config.algo in MULTITASK_ALGORITHMS:
-        train_multitask_sac(
-            config.algo,
-            config.make_env,
-            constructor_kwargs(config),
-            n_timesteps=config.n_timesteps,
-            eval_freq=config.eval_freq,
-            save_freq=config.save_freq,
-            seed=config.seed,
-            run_dir=run_dir,
-            device=config.device,
-            progress=progress,
-            verbose=verbose,
-            callbacks=callbacks,
-            resume=resume,
-            eval_seed=EVAL_SEED,
-        )
-        shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
     else:
         train_sac_baseline(
             config.algo,
@@ -525,45 +503,36 @@ def train_iterative(
     """Meta-train a PEARL variant or MAML-PPO (both iterate: collect on a few tasks, then update) with
     meta-tests every ``eval_freq`` iterations and checkpoints every ``save_freq``."""
     algorithm = MAMLPPO if config.algo == "maml_ppo" else PEARL
-    off_policy = algorithm is PEARL
     env = config.make_env()
-    checkpoint = find_checkpoint(run_dir / CHECKPOINT_DIR, with_buffer=off_policy) if resume else None
-    rng_states = None
-    if checkpoint is not None:
-        model = algorithm.load(checkpoint / MODEL_FILE, env=env, device=config.device)
-        if off_policy:
-            model.load_replay_buffer(checkpoint / BUFFER_FILE)
-        rng_states = load_rng_states(checkpoint)
-    else:
-        # A fresh start (or a resume before the first checkpoint) leaves nothing of an earlier attempt.
-        for stale in (PROGRESS_FILE, EVALUATIONS_FILE):
-            (run_dir / stale).unlink(missing_ok=True)
+
+    def make_model() -> PEARL | MAMLPPO:
         kwargs = constructor_kwargs(config)
         model = algorithm(env=env, seed=config.seed, device=config.device, verbose=verbose, **kwargs)
         if config.frozen_encoder is not None:
             model.load_encoder(config.frozen_encoder)
-    model.set_logger(make_run_logger(run_dir, verbose=verbose))
+        return model
+
     evaluation_settings = {"n_explore_steps": config.n_explore_steps, "log_path": str(run_dir), "verbose": verbose}
-    if off_policy:
+    if algorithm is PEARL:
         evaluation = MetaEvalCallback(
             config.make_env(), config.eval_freq, posterior=config.eval_posterior, seed=EVAL_SEED, **evaluation_settings
         )
     else:
         evaluation = MAMLEvalCallback(config.make_env(), config.eval_freq, seed=EVAL_SEED, **evaluation_settings)
-    if checkpoint is not None:
-        evaluation.continue_from(str(run_dir / EVALUATIONS_FILE), model.num_timesteps)
-        truncate_progress(run_dir / PROGRESS_FILE, model.num_timesteps)
-    saver = ResumableCheckpointCallback(run_dir / CHECKPOINT_DIR, config.save_freq, rng_states)
-    remaining = config.n_timesteps - model.num_timesteps
-    if remaining > 0:
-        model.learn(
-            remaining,
-            callback=CallbackList([evaluation, saver, *callbacks]),
-            progress_bar=progress,
-            reset_num_timesteps=checkpoint is None,
-        )
-    model.save(run_dir / MODEL_FILE)
-    shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
+    model = train_in_run_folder(
+        run_dir,
+        make_model=make_model,
+        load_model=lambda path: algorithm.load(path, env=env, device=config.device),
+        evaluation=evaluation,
+        make_saver=lambda rng_states: ResumableCheckpointCallback(
+            run_dir / CHECKPOINT_DIR, config.save_freq, rng_states
+        ),
+        n_timesteps=config.n_timesteps,
+        resume=resume,
+        progress=progress,
+        verbose=verbose,
+        callbacks=callbacks,
+    )
     return model
 
 

@@ -25,29 +25,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pearl.callbacks import PeriodicEvalCallback
-from sb3_pearl.checkpoints import (
-    BUFFER_FILE,
-    CHECKPOINT_DIR,
-    MODEL_FILE,
-    ResumableCheckpointCallback,
-    find_checkpoint,
-    load_rng_states,
-    save_checkpoint,
-)
-from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
+from sb3_pearl.checkpoints import CHECKPOINT_DIR, StepCheckpointCallback
+from sb3_pearl.run_training import train_in_run_folder
 from sb3_pearl.task_wrappers import TaskEncodingWrapper, TaskSetWrapper
 from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
 
 MULTITASK_ALGORITHMS = ("oracle_sac", "blind_sac")
 # The runner's own keys, which select PEARL's task sets, with their defaults (PEARL's).
 MULTITASK_DEFAULTS = {"n_train_tasks": 100, "n_test_tasks": 20, "task_seed": 0}
-EVALUATIONS_FILE = "evaluations.npz"
 
 
 def split_multitask(hyperparams: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -93,28 +84,6 @@ def evaluate_on_tasks(model: SAC, eval_env: DummyVecEnv, tasks: list, seed: int)
     return returns, lengths
 
 
-class EpisodeEndCheckpointCallback(ResumableCheckpointCallback):
-    """Checkpoint at the first episode end after every ``save_freq`` environment steps (0: never)."""
-
-    def __init__(self, folder: str | pathlib.Path, save_freq: int, rng_states: dict[str, Any] | None = None):
-        super().__init__(folder, save_freq, rng_states)
-        self.next_save = save_freq
-
-    def _on_training_start(self) -> None:
-        super()._on_training_start()
-        if self.save_freq > 0:
-            self.next_save = (self.num_timesteps // self.save_freq + 1) * self.save_freq
-
-    def _on_step(self) -> bool:
-        if self.save_freq > 0 and self.num_timesteps >= self.next_save and bool(self.locals["dones"][0]):
-            save_checkpoint(self.model, self.folder)
-            self.next_save = (self.num_timesteps // self.save_freq + 1) * self.save_freq
-        return True
-
-    def _on_iteration_logged(self) -> None:
-        pass
-
-
 def train_multitask_sac(
     algo: str,
     make_env: Callable[[], gym.Env],
@@ -154,29 +123,18 @@ def train_multitask_sac(
         str(run_dir),
         verbose=verbose,
     )
-    checkpoint = find_checkpoint(run_dir / CHECKPOINT_DIR) if resume else None
-    rng_states = None
-    if checkpoint is not None:
-        model = SAC.load(checkpoint / MODEL_FILE, env=train_env, device=device)
-        model.load_replay_buffer(checkpoint / BUFFER_FILE)
-        rng_states = load_rng_states(checkpoint)
-        evaluation.evaluations.continue_from(str(run_dir / EVALUATIONS_FILE), model.num_timesteps)
-        truncate_progress(run_dir / PROGRESS_FILE, model.num_timesteps)
-    else:
-        for stale in (PROGRESS_FILE, EVALUATIONS_FILE):
-            (run_dir / stale).unlink(missing_ok=True)
-        model = SAC(env=train_env, seed=seed, device=device, verbose=verbose, **sac_kwargs)
-    model.set_logger(make_run_logger(run_dir, verbose=verbose))
-    saver = EpisodeEndCheckpointCallback(run_dir / CHECKPOINT_DIR, save_freq, rng_states)
-    remaining = n_timesteps - model.num_timesteps
-    if remaining > 0:
-        model.learn(
-            remaining,
-            callback=CallbackList([evaluation, saver, *(callbacks or [])]),
-            progress_bar=progress,
-            reset_num_timesteps=checkpoint is None,
-        )
-    model.save(run_dir / MODEL_FILE)
+    model = train_in_run_folder(
+        run_dir,
+        make_model=lambda: SAC(env=train_env, seed=seed, device=device, verbose=verbose, **sac_kwargs),
+        load_model=lambda path: SAC.load(path, env=train_env, device=device),
+        evaluation=evaluation,
+        make_saver=lambda rng_states: StepCheckpointCallback(run_dir / CHECKPOINT_DIR, save_freq, rng_states),
+        n_timesteps=n_timesteps,
+        resume=resume,
+        progress=progress,
+        verbose=verbose,
+        callbacks=callbacks,
+    )
     train_env.close()
     eval_env.close()
     return model
