@@ -41,6 +41,31 @@ def evaluate_meta(
     :param seed: if given, task ``i`` is explored and evaluated with seed ``seed + i``.
     :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
     """
+    saved_z = model.policy.z.clone()
+    try:
+        return adapt_and_evaluate(
+            model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed, posterior=posterior
+        )
+    finally:
+        model.policy.set_z(saved_z)
+
+
+def adapt_and_evaluate(
+    model: Any,
+    env: gym.Env | VecEnv,
+    tasks: Sequence[Any],
+    n_explore_steps: int,
+    n_eval_episodes: int,
+    deterministic: bool,
+    seed: int | None,
+    **adapt_kwargs: Any,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The meta-test loop of any model with ``adapt(env, n_steps, seed, **adapt_kwargs)`` (PEARL, MAML-PPO).
+
+    Per task: set it, adapt from ``n_explore_steps`` steps, then ``n_eval_episodes`` episodes with SB3's
+    ``evaluate_policy`` (task ``i`` explored and evaluated with seed ``seed + i`` if ``seed`` is given).
+    The caller saves and restores whatever adaptation state the model keeps.
+    """
     if n_eval_episodes < 1:
         raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
     if isinstance(env, VecEnv):
@@ -49,26 +74,22 @@ def evaluate_meta(
         # Monitor records the true episode returns, as SB3's evaluate_policy expects.
         vec_env = DummyVecEnv([lambda: env if isinstance(env, Monitor) else Monitor(env)])
     if vec_env.num_envs != 1:
-        raise ValueError(f"evaluate_meta() needs a single env, got a VecEnv of {vec_env.num_envs}.")
+        raise ValueError(f"The meta-test needs a single env, got a VecEnv of {vec_env.num_envs}.")
     check_task_protocol(vec_env)
     returns = np.zeros((len(tasks), n_eval_episodes))
     lengths = np.zeros((len(tasks), n_eval_episodes), dtype=np.int64)
-    saved_z = model.policy.z.clone()
-    try:
-        for index, task in enumerate(tasks):
-            vec_env.env_method("set_task", task)
-            task_seed = None if seed is None else seed + index
-            model.adapt(vec_env, n_steps=n_explore_steps, posterior=posterior, seed=task_seed)
-            if task_seed is not None:
-                vec_env.seed(task_seed)
-            episode_returns, episode_lengths = evaluate_policy(
-                model,
-                vec_env,
-                n_eval_episodes=n_eval_episodes,
-                deterministic=deterministic,
-                return_episode_rewards=True,
-            )
-            returns[index], lengths[index] = episode_returns, episode_lengths
-    finally:
-        model.policy.set_z(saved_z)
+    for index, task in enumerate(tasks):
+        vec_env.env_method("set_task", task)
+        task_seed = None if seed is None else seed + index
+        model.adapt(vec_env, n_steps=n_explore_steps, seed=task_seed, **adapt_kwargs)
+        if task_seed is not None:
+            vec_env.seed(task_seed)
+        episode_returns, episode_lengths = evaluate_policy(
+            model,
+            vec_env,
+            n_eval_episodes=n_eval_episodes,
+            deterministic=deterministic,
+            return_episode_rewards=True,
+        )
+        returns[index], lengths[index] = episode_returns, episode_lengths
     return returns, lengths

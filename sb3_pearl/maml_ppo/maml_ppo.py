@@ -33,8 +33,6 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import DiagGaussianDistribution
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -43,6 +41,7 @@ from torch import nn
 from torch.func import functional_call, grad, vmap
 
 from sb3_pearl.callbacks import MetaEvalCallback, iteration_callbacks
+from sb3_pearl.evaluation import adapt_and_evaluate
 from sb3_pearl.maml_ppo.baselines import discounted_returns, fit_linear_baseline, generalized_advantages
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
@@ -675,37 +674,11 @@ def evaluate_maml(
     :param deterministic: act with the Gaussian's mean in the evaluation episodes.
     :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
     """
-    if n_eval_episodes < 1:
-        raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
-    if isinstance(env, VecEnv):
-        vec_env = env
-    else:
-        # Monitor records the true episode returns, as SB3's evaluate_policy expects.
-        vec_env = DummyVecEnv([lambda: env if isinstance(env, Monitor) else Monitor(env)])
-    if vec_env.num_envs != 1:
-        raise ValueError(f"evaluate_maml() needs a single env, got a VecEnv of {vec_env.num_envs}.")
-    check_task_protocol(vec_env)
-    returns = np.zeros((len(tasks), n_eval_episodes))
-    lengths = np.zeros((len(tasks), n_eval_episodes), dtype=np.int64)
     saved = model._adapted_parameters
     try:
-        for index, task in enumerate(tasks):
-            vec_env.env_method("set_task", task)
-            task_seed = None if seed is None else seed + index
-            model.adapt(vec_env, n_steps=n_explore_steps, seed=task_seed)
-            if task_seed is not None:
-                vec_env.seed(task_seed)
-            episode_returns, episode_lengths = evaluate_policy(
-                model,
-                vec_env,
-                n_eval_episodes=n_eval_episodes,
-                deterministic=deterministic,
-                return_episode_rewards=True,
-            )
-            returns[index], lengths[index] = episode_returns, episode_lengths
+        return adapt_and_evaluate(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed)
     finally:
         model._adapted_parameters = saved
-    return returns, lengths
 
 
 class MAMLEvalCallback(MetaEvalCallback):
