@@ -2,6 +2,7 @@
 
     python sweep.py --algos rbf_pearl pearl sac200 --envs SocialRL/Racer-v0 --seeds 0 1 2 3 4
     python sweep.py --algos rbf_pearl --envs SocialRL/Racer-v0 --seeds 0 1 --address ray://head:10001
+    python sweep.py --algos rbf_pearl --envs SocialRL/Racer-v0 --seeds 0 1 2 --grid "policy_kwargs.n_rbf:[3, 5, 9]"
 
 Without ``--address`` Ray starts local worker processes on this machine (``--num-cpus`` of them in
 total, ``--cpus-per-run`` each); with ``--address`` the same command submits to a running Ray cluster,
@@ -18,12 +19,13 @@ still trains some of its cells: their folders look unfinished and would be resum
 from __future__ import annotations
 
 import argparse
+import copy
 import itertools
 import sys
 from typing import Any
 
 from sb3_pearl.experiment import ALGORITHMS, RunConfig, resolve_config, run, run_or_continue
-from sb3_pearl.hyperparams import SCALES, ConfigError, parse_overrides
+from sb3_pearl.hyperparams import SCALES, ConfigError, parse_grid, parse_overrides, set_dotted
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,6 +38,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scale", default="cpu", help=f"hyperparameter scale: {', '.join(SCALES)} (default cpu)")
     parser.add_argument("-n", "--n-timesteps", type=int, help="override n_timesteps of every run")
     parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
+    parser.add_argument(
+        "--grid",
+        nargs="+",
+        default=[],
+        metavar="KEY:[V1, V2]",
+        help="hyperparameters to vary: every combination of the listed values is a cell (with each algo, env, seed)",
+    )
     parser.add_argument("--eval-posterior", default="mean", help="meta-test z: mean or product")
     parser.add_argument("--address", help="Ray cluster address (default: start Ray locally)")
     parser.add_argument("--num-cpus", type=int, help="local Ray: CPUs to use (default: all)")
@@ -47,6 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip cells with a finished run folder, resume unfinished ones, start the rest",
     )
     return parser
+
+
+def grid_point(overrides: dict[str, Any], grid: list[tuple[str, list[Any]]], values: tuple[Any, ...]) -> dict:
+    """The ``-params`` overrides with one combination of the ``--grid`` values set on top."""
+    point = copy.deepcopy(overrides)
+    for (key, _), value in zip(grid, values, strict=True):
+        set_dotted(point, key, value)
+    return point
 
 
 def train_one(config: RunConfig, log_folder: str, command: list[str], n_threads: int, continue_grid: bool) -> str:
@@ -98,18 +115,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"sweep.py: error: --cpus-per-run must be >= 1, got {args.cpus_per_run}.\n")
     try:
         overrides = parse_overrides(args.hyperparams)
+        grid = parse_grid(args.grid)
         configs = [
             resolve_config(
                 algo,
                 env_id,
                 seed=seed,
                 scale=args.scale,
-                overrides=overrides,
+                overrides=grid_point(overrides, grid, values),
                 n_timesteps=args.n_timesteps,
                 eval_posterior=args.eval_posterior,
                 device="cpu",
             )
-            for algo, env_id, seed in itertools.product(args.algos, args.envs, args.seeds)
+            for algo, env_id, values, seed in itertools.product(
+                args.algos, args.envs, itertools.product(*(values for _, values in grid)), args.seeds
+            )
         ]
     except ConfigError as error:
         parser.exit(2, f"sweep.py: error: {error}\n")

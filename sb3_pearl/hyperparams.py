@@ -94,14 +94,36 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
             value = yaml.safe_load(text)
         except yaml.YAMLError as error:
             raise ConfigError(f"The value of -params {key!r} is not valid YAML ({text!r}): {error}.") from error
-        *parents, leaf = key.split(".")
-        target = overrides
-        for parent in parents:
-            target = target.setdefault(parent, {})
-            if not isinstance(target, dict):
-                raise ConfigError(f"-params sets {parent!r} both to a value and to a mapping.")
-        target[leaf] = value
+        set_dotted(overrides, key, value)
     return overrides
+
+
+def set_dotted(overrides: dict[str, Any], key: str, value: Any) -> None:
+    """``overrides[a][b] = value`` for ``key = "a.b"`` (the mappings on the way are created)."""
+    *parents, leaf = key.split(".")
+    target = overrides
+    for parent in parents:
+        target = target.setdefault(parent, {})
+        if not isinstance(target, dict):
+            raise ConfigError(f"-params sets {parent!r} both to a value and to a mapping.")
+    target[leaf] = value
+
+
+def parse_grid(items: Iterable[str]) -> list[tuple[str, list[Any]]]:
+    """``--grid`` items ``key:[v1, v2, ...]`` (a YAML list of alternatives) into ``[(key, values), ...]``."""
+    grid = []
+    for item in items:
+        key, separator, text = item.partition(":")
+        if not separator or not key:
+            raise ConfigError(f"A --grid item must look like key:[v1, v2, ...], got {item!r}.")
+        try:
+            values = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ConfigError(f"The values of --grid {key!r} are not valid YAML ({text!r}): {error}.") from error
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"--grid {key!r} needs a non-empty YAML list of values, got {text!r}.")
+        grid.append((key, values))
+    return grid
 
 
 def check_keys(hyperparams: Mapping[str, Any], allowed: Iterable[str], source: str) -> None:

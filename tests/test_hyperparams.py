@@ -11,7 +11,7 @@ import yaml
 
 from envs import ENV_IDS
 from sb3_pearl.experiment import ALGORITHMS, HYPERPARAMS_DIR, HYPERPARAMS_FILES, PEARL_ALGORITHMS, resolve_config
-from sb3_pearl.hyperparams import ConfigError, merge, parse_overrides, resolve_entry
+from sb3_pearl.hyperparams import ConfigError, merge, parse_grid, parse_overrides, resolve_entry
 
 # The paper's per-family settings (ENVIRONMENTS.md section 5): latent d, RBF units k, meta-training steps.
 PAPER_SETTINGS = {
@@ -196,3 +196,13 @@ def test_rl2_matches_pearls_tasks_and_budget_and_rolls_out_whole_trials(scale):
         assert rl2.n_timesteps == pearl.n_timesteps, env_id
         trial = rl2.n_explore_steps + gym.spec(env_id).max_episode_steps
         assert rl2.hyperparams["n_steps"] % trial == 0, env_id
+
+
+def test_grid_items_are_yaml_lists_of_alternatives():
+    assert parse_grid(["policy_kwargs.n_rbf:[3, 5]", "kl_lambda:[0.1]"]) == [
+        ("policy_kwargs.n_rbf", [3, 5]),
+        ("kl_lambda", [0.1]),
+    ]
+    for item, message in (("n_rbf", "must look like"), ("n_rbf:3", "non-empty YAML list"), ("n_rbf:[]", "non-empty")):
+        with pytest.raises(ConfigError, match=message):
+            parse_grid([item])

@@ -310,3 +310,27 @@ def test_latents_needs_model_and_config(tmp_path):
     write_config(tmp_path, "rbf_pearl", POINT, seed=1)
     with pytest.raises(PlotError, match=r"model\.zip does not exist"):
         plots.latents_figure(tmp_path)
+
+
+# -- ablation ------------------------------------------------------------------------------------------
+
+
+def test_ablation_groups_final_returns_by_the_hyperparameter(tmp_path):
+    finals = {3: [1.0, 3.0], 9: [5.0], 15: [2.0, 2.0, 2.0]}
+    number = 0
+    for k, values in finals.items():
+        for value in values:
+            number += 1
+            run_dir = write_run(tmp_path, "rbf_pearl", RACER, number, np.full((2, N_TASKS), value), META_STEPS[:2])
+            config = yaml.safe_load((run_dir / "config.yml").read_text())
+            # k = 9 is the policy's default, which a run's config does not spell out.
+            config["hyperparams"] = {"policy_kwargs": {} if k == 9 else {"n_rbf": k}}
+            (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    figure = plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf")
+    line = figure.axes[0].get_lines()[0]
+    np.testing.assert_array_equal(line.get_xdata(), [3, 9, 15])
+    np.testing.assert_allclose(line.get_ydata(), [2.0, 5.0, 2.0])
+    with pytest.raises(PlotError, match="does not set 'kl_lambda'"):
+        plots.ablation_figure(tmp_path, RACER, "kl_lambda")
+    with pytest.raises(PlotError, match="No runs of SocialRL/Racer-v0 for pearl"):
+        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", algo="pearl")

@@ -52,6 +52,18 @@ def test_continued_grid_runs_only_the_missing_cells(tmp_path):
     assert len(list((tmp_path / "logs" / "sac200").iterdir())) == 2
 
 
+def test_grid_over_hyperparameters_makes_one_run_per_value(tmp_path):
+    pytest.importorskip("ray")
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "--seeds", "0", "-f", "logs", "-n", "40",
+        "--num-cpus", "2", "-params", *TINY_SAC200, "--grid", "gradient_steps:[1, 2]",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    configs = [yaml.safe_load(path.read_text()) for path in (tmp_path / "logs" / "sac200").glob("*/config.yml")]
+    assert sorted(config["hyperparams"]["gradient_steps"] for config in configs) == [1, 2]
+
+
 def test_bad_grid_fails_before_anything_runs(tmp_path):
     result = sweep("--algos", "sac200", "ppo", "--envs", "SocialRL/PointRobot-v0", "-f", "logs", cwd=tmp_path)
     assert result.returncode == 2

@@ -22,6 +22,8 @@ Subcommands (``python -m sb3_pearl.plots SUBCOMMAND --help``):
 - ``latents``: the adapted z of the training (or test) tasks, coloured by each task's type (see
   :func:`task_colours`).
 - ``rbf``: the RBF Gaussians of one latent dimension of the actor with the tasks' z on them.
+- ``ablation``: final meta-test return against the values of one hyperparameter (the paper's RBF
+  ablation over k), mean and std over seeds.
 - ``trajectories``: social navigation: the adapted robot's path (coloured by time step) and the humans'
   paths for the paper's four reward weightings.
 
@@ -34,10 +36,11 @@ no backend and saving needs no display.
 Modules: :mod:`~sb3_pearl.plots.runs` (reading run folders, names and colours, :class:`PlotError`),
 :mod:`~sb3_pearl.plots.curves` (``curves``, ``sac``), :mod:`~sb3_pearl.plots.table` (``table``),
 :mod:`~sb3_pearl.plots.collapse` (``collapse``), :mod:`~sb3_pearl.plots.latents` (``latents``, ``rbf``),
-:mod:`~sb3_pearl.plots.trajectories` (``trajectories``) and :mod:`~sb3_pearl.plots.cli` (the command line that
-``python -m`` runs).
+:mod:`~sb3_pearl.plots.trajectories` (``trajectories``), :mod:`~sb3_pearl.plots.ablation` (``ablation``)
+and :mod:`~sb3_pearl.plots.cli` (the command line that ``python -m`` runs).
 """
 
+from sb3_pearl.plots.ablation import ablation_figure
 from sb3_pearl.plots.cli import build_parser, main
 from sb3_pearl.plots.collapse import collapse_figure
 from sb3_pearl.plots.curves import curves_figure, sac_figure
@@ -62,6 +65,7 @@ __all__ = [
     "Evaluations",
     "PlotError",
     "TaskColours",
+    "ablation_figure",
     "adapted_latents",
     "algo_name",
     "build_parser",

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from sb3_pearl.plots.ablation import ablation_figure
 from sb3_pearl.plots.collapse import collapse_figure
 from sb3_pearl.plots.curves import curves_figure, sac_figure
 from sb3_pearl.plots.latents import TASK_SETS, latents_figure, rbf_figure
@@ -56,6 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
     rbf.add_argument("--dim", type=int, default=0, help="latent dimension (0-based)")
     rbf.add_argument("--tasks", choices=TASK_SETS, default="train", help="task set (default: train)")
     rbf.add_argument("--seed", type=int, default=0, help="task i explores with seed SEED + i")
+    ablation = add("ablation", "final meta-test return against the values of one hyperparameter (RBF units k)")
+    ablation.add_argument("logdir")
+    ablation.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
+    ablation.add_argument("--key", default="policy_kwargs.n_rbf", help="dotted hyperparameter (default: k)")
+    ablation.add_argument("--algo", default="rbf_pearl", help="algorithm folder (default rbf_pearl)")
     trajectories = add("trajectories", "social navigation: adapted episodes for the paper's four reward weightings")
     trajectories.add_argument("run_dir", metavar="RUN_DIR")
     trajectories.add_argument("--seed", type=int, default=0, help="seed of the adaptation and the start state")
@@ -76,6 +82,8 @@ def run_command(args: argparse.Namespace) -> Figure | str:
         return collapse_figure(args.run_dirs)
     if args.command == "latents":
         return latents_figure(args.run_dir, args.dims, args.tasks, args.seed)
+    if args.command == "ablation":
+        return ablation_figure(args.logdir, args.env, args.key, args.algo)
     if args.command == "trajectories":
         return trajectories_figure(args.run_dir, seed=args.seed)
     return rbf_figure(args.run_dir, args.dim, args.tasks, args.seed)
