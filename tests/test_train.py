@@ -226,6 +226,13 @@ def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
     for name, value in model.encoder.state_dict().items():
         assert th.equal(value, source_encoder[name]), name
 
+    from sb3_pearl import plots
+
+    assert train_cli(tmp_path / "frozen", "pearl") == 0  # an ordinary run beside it
+    labels = [line.get_label() for line in plots.frozen_encoder_figure(tmp_path / "frozen", ENV_ID).axes[0].get_lines()]
+    # Run folder 1 is the frozen-encoder run, folder 2 the ordinary one.
+    assert labels == ["PEARL on RBF-PEARL's frozen encoder (n=1)", "PEARL (n=1)"]
+
 
 @pytest.mark.parametrize(
     ("algo", "extra", "message"),

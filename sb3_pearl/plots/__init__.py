@@ -22,6 +22,8 @@ Subcommands (``python -m sb3_pearl.plots SUBCOMMAND --help``):
 - ``latents``: the adapted z of the training (or test) tasks, coloured by each task's type (see
   :func:`task_colours`).
 - ``rbf``: the RBF Gaussians of one latent dimension of the actor with the tasks' z on them.
+- ``frozen``: the encoder analysis: runs trained on another run's frozen encoder (dashed, in the
+  source algorithm's colour) next to ordinary runs.
 - ``ablation``: final meta-test return against the values of one hyperparameter (the paper's RBF
   ablation over k), mean and std over seeds.
 - ``trajectories``: social navigation: the adapted robot's path (coloured by time step) and the humans'
@@ -43,7 +45,7 @@ and :mod:`~sb3_pearl.plots.cli` (the command line that ``python -m`` runs).
 from sb3_pearl.plots.ablation import ablation_figure
 from sb3_pearl.plots.cli import build_parser, main
 from sb3_pearl.plots.collapse import collapse_figure
-from sb3_pearl.plots.curves import curves_figure, sac_figure
+from sb3_pearl.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl.plots.latents import TaskColours, adapted_latents, latents_figure, rbf_figure, task_colours
 from sb3_pearl.plots.runs import (
     Evaluations,
@@ -74,6 +76,7 @@ __all__ = [
     "env_name",
     "env_slug",
     "final_table",
+    "frozen_encoder_figure",
     "iqm_intervals",
     "latents_figure",
     "load_config",

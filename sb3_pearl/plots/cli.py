@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from sb3_pearl.plots.ablation import ablation_figure
 from sb3_pearl.plots.collapse import collapse_figure
-from sb3_pearl.plots.curves import curves_figure, sac_figure
+from sb3_pearl.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl.plots.latents import TASK_SETS, latents_figure, rbf_figure
 from sb3_pearl.plots.runs import PlotError
 from sb3_pearl.plots.table import DEFAULT_BOOTSTRAP_REPS, final_table
@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     rbf.add_argument("--dim", type=int, default=0, help="latent dimension (0-based)")
     rbf.add_argument("--tasks", choices=TASK_SETS, default="train", help="task set (default: train)")
     rbf.add_argument("--seed", type=int, default=0, help="task i explores with seed SEED + i")
+    frozen = add("frozen", "runs on a frozen encoder (train.py --frozen-encoder) next to ordinary runs")
+    frozen.add_argument("logdir")
+    frozen.add_argument("--env", required=True, help="env id, e.g. SocialRL/GazeControl-v0")
     ablation = add("ablation", "final meta-test return against the values of one hyperparameter (RBF units k)")
     ablation.add_argument("logdir")
     ablation.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
@@ -82,6 +85,8 @@ def run_command(args: argparse.Namespace) -> Figure | str:
         return collapse_figure(args.run_dirs)
     if args.command == "latents":
         return latents_figure(args.run_dir, args.dims, args.tasks, args.seed)
+    if args.command == "frozen":
+        return frozen_encoder_figure(args.logdir, args.env)
     if args.command == "ablation":
         return ablation_figure(args.logdir, args.env, args.key, args.algo)
     if args.command == "trajectories":

@@ -26,6 +26,7 @@ from sb3_pearl.plots.runs import (
     describe_available,
     env_name,
     explore_steps,
+    load_config,
     load_env_runs,
 )
 
@@ -52,12 +53,12 @@ def level_statistics(runs: Sequence[Evaluations]) -> tuple[float, float]:
     return float(finals.mean()), float(finals.std())
 
 
-def draw_curve(axis: Axes, algo: str, label: str, runs: Sequence[Evaluations]) -> None:
+def draw_curve(axis: Axes, algo: str, label: str, runs: Sequence[Evaluations], linestyle: str = "-") -> None:
     """One algorithm's mean over seeds as a line, with a +- std band."""
     timesteps, mean, std = seed_statistics(runs)
     colour = algo_colour(algo)
     marker = "o" if len(timesteps) == 1 else None  # a single evaluation would be an invisible line
-    axis.plot(timesteps, mean, color=colour, marker=marker, label=f"{label} (n={len(runs)})")
+    axis.plot(timesteps, mean, color=colour, marker=marker, linestyle=linestyle, label=f"{label} (n={len(runs)})")
     axis.fill_between(timesteps, mean - std, mean + std, color=colour, alpha=0.2, linewidth=0)
 
 
@@ -106,5 +107,43 @@ def sac_figure(logdir: str | Path, env_id: str) -> Figure:
         label = f"{algo_name(algo)} ({explore_steps(runs[algo][0].path)} steps)"
         draw_level(axis, algo, label, runs[algo])
     axis.set(title=env_name(env_id), xlabel="environment steps on each test task", ylabel="test-task return")
+    axis.legend(loc="best")
+    return figure
+
+
+def encoder_source_algo(run: Evaluations) -> str | None:
+    """The algorithm of the run whose frozen encoder ``run`` trained on (None: its own encoder)."""
+    source = load_config(run.path).get("frozen_encoder")
+    if source is None:
+        return None
+    source_dir = Path(source).parent
+    if not (source_dir / "config.yml").is_file():
+        raise PlotError(f"{run.path}: the source of its frozen encoder, {source_dir}, has no config.yml any more.")
+    return str(load_config(source_dir)["algo"])
+
+
+def frozen_encoder_figure(logdir: str | Path, env_id: str) -> Figure:
+    """The paper's encoder analysis: runs on a frozen encoder (dashed) next to ordinary runs (solid).
+
+    A run made with ``train.py --frozen-encoder SOURCE`` trains fresh actor and critics on SOURCE's
+    encoder; its curve is labelled by SOURCE's algorithm ("on RBF-PEARL's encoder") and drawn in that
+    algorithm's colour, so that encoders from PEARL and RBF-PEARL compare on the same policy learner.
+    """
+    runs = {algo: algo_runs for algo, algo_runs in load_env_runs(logdir, env_id).items() if algo in PEARL_ALGOS}
+    groups: dict[tuple[str, str | None], list[Evaluations]] = {}
+    for algo, algo_runs in runs.items():
+        for run in algo_runs:
+            groups.setdefault((algo, encoder_source_algo(run)), []).append(run)
+    if not any(source is not None for _, source in groups):
+        raise PlotError(f"No run of {env_id} in {logdir} was trained on a frozen encoder (train.py --frozen-encoder).")
+    figure = Figure(figsize=(6.4, 4.2), layout="constrained")
+    axis = figure.add_subplot()
+    for (algo, source), group in groups.items():
+        if source is None:
+            draw_curve(axis, algo, algo_name(algo), group)
+        else:
+            label = f"{algo_name(algo)} on {algo_name(source)}'s frozen encoder"
+            draw_curve(axis, source, label, group, linestyle="--")
+    axis.set(title=env_name(env_id), xlabel="meta-training environment steps", ylabel="meta-test return")
     axis.legend(loc="best")
     return figure
