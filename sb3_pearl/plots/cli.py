@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     rbf.add_argument("--tasks", choices=TASK_SETS, default="train", help="task set (default: train)")
     rbf.add_argument("--seed", type=int, default=0, help="task i explores with seed SEED + i")
     frozen = add("frozen", "runs on a frozen encoder (train.py --frozen-encoder) next to ordinary runs")
-    frozen.add_argument("logdir")
+    frozen.add_argument("logdirs", nargs="+", metavar="LOGDIR", help="log folders of the frozen and ordinary runs")
     frozen.add_argument("--env", required=True, help="env id, e.g. SocialRL/GazeControl-v0")
     ablation = add("ablation", "final meta-test return against the values of one hyperparameter (RBF units k)")
     ablation.add_argument("logdir")
@@ -86,7 +86,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "latents":
         return latents_figure(args.run_dir, args.dims, args.tasks, args.seed)
     if args.command == "frozen":
-        return frozen_encoder_figure(args.logdir, args.env)
+        return frozen_encoder_figure(args.logdirs, args.env)
     if args.command == "ablation":
         return ablation_figure(args.logdir, args.env, args.key, args.algo)
     if args.command == "trajectories":

@@ -122,20 +122,23 @@ def encoder_source_algo(run: Evaluations) -> str | None:
     return str(load_config(source_dir)["algo"])
 
 
-def frozen_encoder_figure(logdir: str | Path, env_id: str) -> Figure:
+def frozen_encoder_figure(logdirs: str | Path | Sequence[str | Path], env_id: str) -> Figure:
     """The paper's encoder analysis: runs on a frozen encoder (dashed) next to ordinary runs (solid).
 
     A run made with ``train.py --frozen-encoder SOURCE`` trains fresh actor and critics on SOURCE's
     encoder; its curve is labelled by SOURCE's algorithm ("on RBF-PEARL's encoder") and drawn in that
     algorithm's colour, so that encoders from PEARL and RBF-PEARL compare on the same policy learner.
+    The runs may come from several log folders (keep frozen-encoder runs in their own, so that the main
+    curves and table do not average them with ordinary runs).
     """
-    runs = {algo: algo_runs for algo, algo_runs in load_env_runs(logdir, env_id).items() if algo in PEARL_ALGOS}
+    folders = [logdirs] if isinstance(logdirs, str | Path) else list(logdirs)
     groups: dict[tuple[str, str | None], list[Evaluations]] = {}
-    for algo, algo_runs in runs.items():
-        for run in algo_runs:
-            groups.setdefault((algo, encoder_source_algo(run)), []).append(run)
+    for logdir in folders:
+        for algo, algo_runs in load_env_runs(logdir, env_id).items():
+            for run in algo_runs if algo in PEARL_ALGOS else []:
+                groups.setdefault((algo, encoder_source_algo(run)), []).append(run)
     if not any(source is not None for _, source in groups):
-        raise PlotError(f"No run of {env_id} in {logdir} was trained on a frozen encoder (train.py --frozen-encoder).")
+        raise PlotError(f"No PEARL run of {env_id} in {folders} was trained on a frozen encoder (--frozen-encoder).")
     figure = Figure(figsize=(6.4, 4.2), layout="constrained")
     axis = figure.add_subplot()
     for (algo, source), group in groups.items():
