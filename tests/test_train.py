@@ -256,6 +256,22 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
     assert not (tmp_path / "frozen").exists()
 
 
+def test_export_copies_the_small_files_of_finished_runs_once(tmp_path):
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "scripts"))
+    from export_runs import export
+
+    assert train_cli(tmp_path / "runs", "sac200") == 0
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny_config("rbf_pearl", save_freq=1), tmp_path / "runs", verbose=0, callbacks=[CrashAfterIteration(1)])
+    copied, unfinished = export(tmp_path / "runs", tmp_path / "results")
+    assert [path.parent.name for path in copied] == ["sac200"] and [path.parent.name for path in unfinished] == [
+        "rbf_pearl"
+    ]
+    exported = tmp_path / "results" / "sac200" / "SocialRL-PointRobot-v0_1"
+    assert sorted(path.name for path in exported.iterdir()) == ["config.yml", "evaluations.npz", "progress.csv"]
+    assert export(tmp_path / "runs", tmp_path / "results")[0] == []  # already there
+
+
 def test_run_folders_count_up(tmp_path):
     for _ in range(2):
         assert train_cli(tmp_path, "sac200", "-params", "n_test_tasks:1") == 0
