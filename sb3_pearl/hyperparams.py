@@ -87,15 +87,19 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     """
     overrides: dict[str, Any] = {}
     for item in items:
-        key, separator, text = item.partition(":")
-        if not separator or not key:
-            raise ConfigError(f"A -params item must look like key:value, got {item!r}.")
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise ConfigError(f"The value of -params {key!r} is not valid YAML ({text!r}): {error}.") from error
-        set_dotted(overrides, key, value)
+        set_dotted(overrides, *parse_item(item, "-params", "key:value"))
     return overrides
+
+
+def parse_item(item: str, option: str, form: str) -> tuple[str, Any]:
+    """``(key, value)`` of a command-line item ``key:value`` of ``option``, the value read as YAML."""
+    key, separator, text = item.partition(":")
+    if not separator or not key:
+        raise ConfigError(f"A {option} item must look like {form}, got {item!r}.")
+    try:
+        return key, yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ConfigError(f"The value of {option} {key!r} is not valid YAML ({text!r}): {error}.") from error
 
 
 def set_dotted(overrides: dict[str, Any], key: str, value: Any) -> None:
@@ -113,15 +117,9 @@ def parse_grid(items: Iterable[str]) -> list[tuple[str, list[Any]]]:
     """``--grid`` items ``key:[v1, v2, ...]`` (a YAML list of alternatives) into ``[(key, values), ...]``."""
     grid = []
     for item in items:
-        key, separator, text = item.partition(":")
-        if not separator or not key:
-            raise ConfigError(f"A --grid item must look like key:[v1, v2, ...], got {item!r}.")
-        try:
-            values = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise ConfigError(f"The values of --grid {key!r} are not valid YAML ({text!r}): {error}.") from error
+        key, values = parse_item(item, "--grid", "key:[v1, v2, ...]")
         if not isinstance(values, list) or not values:
-            raise ConfigError(f"--grid {key!r} needs a non-empty YAML list of values, got {text!r}.")
+            raise ConfigError(f"--grid {key!r} needs a non-empty YAML list of values, got {item!r}.")
         grid.append((key, values))
     return grid
 
