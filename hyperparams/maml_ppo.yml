@@ -6,9 +6,11 @@
 # Paper scale: the literature's defaults (inner lr 0.1, one inner step, outer Adam 1e-3, meta-batch 20,
 # clip 0.5, 10 episodes per task, 2 x 100 tanh networks). Cpu scale: PEARL's budgets pay for few such
 # iterations (20 tasks x 20 racer episodes are 80,000 steps), so a meta-iteration is smaller (10 tasks,
-# about 200 steps of inner data per task: the meta-test adapts from 200 steps), with the outer step and
-# initial action noise that reached the same point-robot level about 5 times sooner (learning_rate
-# 3e-3, log_std_init -0.5; measured when MAML-PPO was written).
+# about 200 steps of inner data per task: the meta-test adapts from 200 steps), with a larger outer step
+# and less initial action noise (learning_rate 3e-3, log_std_init -0.5). They were picked from a scratch
+# comparison when MAML-PPO was written (not in the repository: the defaults needed 480,000 point-robot
+# steps for an adapted -10.2, these settings 80,000); with them the point robot's cpu-scale run
+# (train.py --algo maml_ppo) reaches -10.79 at 80,000 steps (results/onpolicy/).
 default:
   policy: MlpPolicy
   policy_kwargs:

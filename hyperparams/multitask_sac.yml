@@ -5,8 +5,9 @@
 # task_seed), the same environment-step budget, learning_starts = PEARL's initial steps over all tasks
 # (n_train_tasks x n_initial_steps), PEARL's gradient steps per environment step (gradient_steps /
 # train_freq; tests/test_hyperparams.py checks it), PEARL's networks, evaluations about as often on the
-# step axis. The batch is SB3's default 256 at both scales: PEARL's 8 x 128 (16 x 256) samples per step
-# made SB3's SAC step about 4 times slower than PEARL's whole step at the cpu scale.
+# step axis. The batch is SB3's default 256 at both scales: with PEARL's 8 x 128 samples per step the
+# racer oracle took about 4 minutes per 2,500 gradient steps while three runs shared the 2 cores (about
+# 100 ms a step; PEARL's whole cpu-scale step is 32.6 ms alone), too slow for a reference run.
 default:
   policy: MlpPolicy
   policy_kwargs:
