@@ -457,38 +457,30 @@ def train(
     """Train (or, with ``resume``, continue) the run in ``run_dir``; returns ``run_dir``."""
     callbacks = [*(callbacks or []), ProcessTimeCallback()]
     if config.algo in ITERATIVE_ALGORITHMS:
-        train_iterative(config, run_dir, progress, verbose, callbacks or [], resume)
-    elif config.algo in ("rl2", *MULTITASK_ALGORITHMS):
-        trainer = train_rl2 if config.algo == "rl2" else functools.partial(train_multitask_sac, config.algo)
-        trainer(
-            config.make_env,
-            constructor_kwargs(config),
-            n_timesteps=config.n_timesteps,
-            eval_freq=config.eval_freq,
-            save_freq=config.save_freq,
-            seed=config.seed,
-            run_dir=run_dir,
-            device=config.device,
-            progress=progress,
-            verbose=verbose,
-            callbacks=callbacks,
-            resume=resume,
-            eval_seed=EVAL_SEED,
-        )
+        train_iterative(config, run_dir, progress, verbose, callbacks, resume)
     else:
-        train_sac_baseline(
-            config.algo,
-            config.make_env,
-            constructor_kwargs(config),
-            n_timesteps=config.n_timesteps,
-            eval_freq=config.eval_freq,
-            seed=config.seed,
-            run_dir=run_dir,
-            device=config.device,
-            progress=progress,
-            verbose=verbose,
-            callbacks=callbacks,
-        )
+        common = {
+            "n_timesteps": config.n_timesteps,
+            "eval_freq": config.eval_freq,
+            "seed": config.seed,
+            "run_dir": run_dir,
+            "device": config.device,
+            "progress": progress,
+            "verbose": verbose,
+            "callbacks": callbacks,
+        }
+        if config.algo in SAC_ALGORITHMS:  # per-task runs resume task by task, without checkpoints
+            train_sac_baseline(config.algo, config.make_env, constructor_kwargs(config), **common)
+        else:
+            trainer = train_rl2 if config.algo == "rl2" else functools.partial(train_multitask_sac, config.algo)
+            trainer(
+                config.make_env,
+                constructor_kwargs(config),
+                save_freq=config.save_freq,
+                resume=resume,
+                eval_seed=EVAL_SEED,
+                **common,
+            )
     return run_dir
 
 

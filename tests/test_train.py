@@ -158,14 +158,8 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
 def test_multitask_sac_resumes_from_its_last_checkpoint(tmp_path):
     config = tiny_config("oracle_sac", save_freq=40)
 
-    class CrashAfterSteps(BaseCallback):
-        def _on_step(self) -> bool:
-            if self.num_timesteps == 60:
-                raise KeyboardInterrupt("simulated kill")
-            return True
-
     with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps()])
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps(60)])
     killed = tmp_path / "oracle_sac" / "SocialRL-PointRobot-v0_1"
     # The point robot's episodes are 20 steps: the checkpoint is the episode end at step 40.
     assert SAC.load(killed / "checkpoint" / "model.zip").num_timesteps == 40
@@ -197,14 +191,8 @@ def test_maml_ppo_resumes_where_the_killed_run_stopped(tmp_path):
 def test_rl2_resumes_from_its_last_checkpoint(tmp_path):
     config = tiny_config("rl2", save_freq=40)
 
-    class CrashAfterSteps(BaseCallback):
-        def _on_step(self) -> bool:
-            if self.num_timesteps == 60:
-                raise KeyboardInterrupt("simulated kill")
-            return True
-
     with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps()])
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps(60)])
     killed = tmp_path / "rl2" / "SocialRL-PointRobot-v0_1"
     assert RL2.load(killed / "checkpoint" / "model.zip").num_timesteps == 40  # the first rollout's end
     resume(killed, verbose=0)
@@ -297,6 +285,19 @@ def test_config_round_trip(tmp_path):
         assert getattr(model, key) == config.hyperparams[key], key
     assert model.policy.latent_transform == "rbf"
     assert list(model.policy.actor.transform.centres.shape) == [2, DEFAULT_N_RBF]
+
+
+class CrashAfterSteps(BaseCallback):
+    """Raises once the model has taken ``steps`` environment steps."""
+
+    def __init__(self, steps: int):
+        super().__init__()
+        self.steps = steps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps == self.steps:
+            raise KeyboardInterrupt("simulated kill")
+        return True
 
 
 class CrashAfterIteration(IterationCallback):
