@@ -49,7 +49,7 @@ class TaskSetWrapper(gym.Wrapper):
 
 
 class TaskEncodingWrapper(gym.ObservationWrapper):
-    """Observation = the env's observation followed by ``encode_task(get_task())``.
+    """Observation = the env's observation followed by ``encode_task(get_task())`` (encoded at each reset).
 
     :param env: an env with the task protocol and ``task_encoding_size`` / ``encode_task`` on its
         unwrapped env, and a 1-D ``Box`` observation space.
@@ -68,12 +68,20 @@ class TaskEncodingWrapper(gym.ObservationWrapper):
         if not isinstance(space, spaces.Box) or len(space.shape) != 1:
             raise ValueError(f"TaskEncodingWrapper needs a 1-D Box observation space, got {space}.")
         self.encoding_size = int(unwrapped.task_encoding_size)
+        self._encoding = np.zeros(self.encoding_size, dtype=np.float32)  # set at every reset
         infinite = np.full(self.encoding_size, np.inf, dtype=np.float32)
         self.observation_space = spaces.Box(
             low=np.concatenate([space.low.astype(np.float32), -infinite]),
             high=np.concatenate([space.high.astype(np.float32), infinite]),
             dtype=np.float32,
         )
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        # A task holds for whole episodes (set_task acts on the following ones), so it is encoded once per
+        # reset, not at every step.
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._encoding = self.encoding()
+        return self.observation(observation), info
 
     def encoding(self) -> np.ndarray:
         """The current task's encoding, checked against ``task_encoding_size``."""
@@ -87,4 +95,4 @@ class TaskEncodingWrapper(gym.ObservationWrapper):
         return encoding
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.asarray(observation, dtype=np.float32), self.encoding()])
+        return np.concatenate([np.asarray(observation, dtype=np.float32), self._encoding])
