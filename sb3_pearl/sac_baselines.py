@@ -153,7 +153,7 @@ def train_sac_baseline(
             with np.load(task_dir / RESULT_FILE) as saved:
                 results.append({key: saved[key] for key in saved.files})
             continue
-        start = time.time()
+        start, cpu_start = time.time(), time.process_time()
         result = train_on_task(
             algo,
             make_env,
@@ -172,6 +172,7 @@ def train_sac_baseline(
         logger.record("task/index", index)
         logger.record("task/final_return", float(result["returns"][-1].mean()))
         logger.record("time/task_seconds", time.time() - start)
+        logger.record("time/task_cpu_seconds", round(time.process_time() - cpu_start, 1))
         logger.record("time/total_timesteps", (index + 1) * n_timesteps)
         logger.dump(step=index)
     write_evaluations(run_dir, results)

@@ -334,3 +334,41 @@ def test_ablation_groups_final_returns_by_the_hyperparameter(tmp_path):
         plots.ablation_figure(tmp_path, RACER, "kl_lambda")
     with pytest.raises(PlotError, match="No runs of SocialRL/Racer-v0 for pearl"):
         plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", algo="pearl")
+
+
+# -- compute per cell ----------------------------------------------------------------------------------
+
+
+def test_segment_total_sums_the_segments_of_a_resumed_counter():
+    # Two segments (killed at 30 s, resumed from 0) with unlogged rows in between: 30 + 25.
+    counter = np.array([np.nan, 10.0, 30.0, np.nan, 5.0, 25.0])
+    assert plots.segment_total(counter) == pytest.approx(55.0)
+    assert np.isnan(plots.segment_total(np.array([np.nan, np.nan])))
+
+
+def write_csv(run_dir: Path, header: list[str], rows: list[list[str]]) -> None:
+    (run_dir / "progress.csv").write_text("\n".join(",".join(row) for row in [header, *rows]) + "\n")
+
+
+def test_compute_table_reports_cpu_minutes_per_cell(logdir):
+    # Every run of the fixture gets a progress.csv: PEARL runs with time/cpu_seconds (PEARL seed 2 resumed
+    # once), SAC-200 runs with per-task CPU seconds, the racer's RBF-PEARL with SB3's wall clock only.
+    for (algo, env_id), runs in RETURNS.items():
+        for seed in range(1, len(runs) + 1):
+            run_dir = logdir / algo / f"{plots.env_slug(env_id)}_{seed}"
+            if algo == "sac200":
+                write_csv(run_dir, ["time/total_timesteps", "time/task_cpu_seconds"], [["200", "30"], ["400", "30"]])
+            elif algo == "rbf_pearl" and env_id == RACER:
+                write_csv(run_dir, ["time/total_timesteps", "time/time_elapsed"], [["100", "60"], ["300", "600"]])
+            elif algo == "pearl" and seed == 2:
+                rows = [["100", "60"], ["200", "120"], ["200", "30"], ["300", "120"]]
+                write_csv(run_dir, ["time/total_timesteps", "time/cpu_seconds"], rows)
+            else:
+                write_csv(run_dir, ["time/total_timesteps", "time/cpu_seconds"], [["100", "60"], ["300", "180"]])
+    table = plots.compute_table(logdir)
+    rows = table_rows(table)
+    assert rows["PEARL"] == ["3.5 (3-4) min, 2 runs", "3.5 (3-4) min, 2 runs"]  # 180 s and 120 + 120 s
+    # Columns in the paper's order: the racer, then the point robot.
+    assert rows["SAC-200"] == ["n/a", "1.0 (1-1) min, 2 runs"]
+    assert rows["RBF-PEARL"] == ["10.0 (10-10) min wall, 2 runs", "3.0 (3-3) min, 3 runs"]
+    assert "In all: " in table and "CPU hours and 0.3 wall hours." in table

@@ -17,6 +17,7 @@ Subcommands (``python -m sb3_pearl.plots SUBCOMMAND --help``):
 - ``table``: the final-performance table in Markdown, in the paper's layout (rows PEARL, Vanilla PEARL,
   RBF-PEARL, RBF-PEARL-fp, SAC-200, SAC, MAML, RL2; one column per environment), with mean +- std over
   seeds and rliable's interquartile mean with a 95 % stratified-bootstrap confidence interval.
+- ``compute``: the CPU minutes per run of each cell, in the table's layout (from ``progress.csv``).
 - ``collapse``: per-latent-dimension KL (top) and posterior variance (bottom) over meta-training, one
   panel column per run (seeds collapse at different times, so they are not averaged).
 - ``latents``: the adapted z of the training (or test) tasks, coloured by each task's type (see
@@ -37,6 +38,7 @@ no backend and saving needs no display.
 
 Modules: :mod:`~sb3_pearl.plots.runs` (reading run folders, names and colours, :class:`PlotError`),
 :mod:`~sb3_pearl.plots.curves` (``curves``, ``sac``), :mod:`~sb3_pearl.plots.table` (``table``),
+:mod:`~sb3_pearl.plots.compute` (``compute``),
 :mod:`~sb3_pearl.plots.collapse` (``collapse``), :mod:`~sb3_pearl.plots.latents` (``latents``, ``rbf``),
 :mod:`~sb3_pearl.plots.trajectories` (``trajectories``), :mod:`~sb3_pearl.plots.ablation` (``ablation``)
 and :mod:`~sb3_pearl.plots.cli` (the command line that ``python -m`` runs).
@@ -45,6 +47,7 @@ and :mod:`~sb3_pearl.plots.cli` (the command line that ``python -m`` runs).
 from sb3_pearl.plots.ablation import ablation_figure
 from sb3_pearl.plots.cli import build_parser, main
 from sb3_pearl.plots.collapse import collapse_figure
+from sb3_pearl.plots.compute import compute_table, run_compute, segment_total
 from sb3_pearl.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl.plots.latents import TaskColours, adapted_latents, latents_figure, rbf_figure, task_colours
 from sb3_pearl.plots.runs import (
@@ -72,6 +75,7 @@ __all__ = [
     "algo_name",
     "build_parser",
     "collapse_figure",
+    "compute_table",
     "curves_figure",
     "env_name",
     "env_slug",
@@ -86,7 +90,9 @@ __all__ = [
     "main",
     "rbf_figure",
     "read_progress",
+    "run_compute",
     "sac_figure",
+    "segment_total",
     "task_colours",
     "trajectories_figure",
 ]

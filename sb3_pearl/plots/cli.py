@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from sb3_pearl.plots.ablation import ablation_figure
 from sb3_pearl.plots.collapse import collapse_figure
+from sb3_pearl.plots.compute import compute_table
 from sb3_pearl.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl.plots.latents import TASK_SETS, latents_figure, rbf_figure
 from sb3_pearl.plots.runs import PlotError
@@ -45,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
     table.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples of the IQM CI")
     table.add_argument("--paper", action="store_true", help="add the paper's number to each cell that has one")
+    compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
+    compute.add_argument("logdir")
+    compute.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
     collapse = add("collapse", "per-dimension KL and posterior variance over training, one column per run")
     collapse.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     latents = add("latents", "adapted z of the tasks, coloured by task type")
@@ -81,6 +85,8 @@ def run_command(args: argparse.Namespace) -> Figure | str:
         if args.reps < 1:
             raise PlotError(f"--reps must be >= 1, got {args.reps}.")
         return final_table(args.logdir, args.envs, args.reps, with_paper=args.paper)
+    if args.command == "compute":
+        return compute_table(args.logdir, args.envs)
     if args.command == "collapse":
         return collapse_figure(args.run_dirs)
     if args.command == "latents":
