@@ -330,6 +330,10 @@ def test_ablation_groups_final_returns_by_the_hyperparameter(tmp_path):
     line = figure.axes[0].get_lines()[0]
     np.testing.assert_array_equal(line.get_xdata(), [3, 9, 15])
     np.testing.assert_allclose(line.get_ydata(), [2.0, 5.0, 2.0])
+    # A second log folder (the main grid's default-k runs) adds its runs to the points.
+    write_run(tmp_path / "main", "rbf_pearl", RACER, 1, np.full((2, N_TASKS), 8.0), META_STEPS[:2])
+    line = plots.ablation_figure([tmp_path, tmp_path / "main"], RACER, "policy_kwargs.n_rbf").axes[0].get_lines()[0]
+    np.testing.assert_allclose(line.get_ydata(), [2.0, 6.5, 2.0])
     with pytest.raises(PlotError, match="does not set 'kl_lambda'"):
         plots.ablation_figure(tmp_path, RACER, "kl_lambda")
     with pytest.raises(PlotError, match="No runs of SocialRL/Racer-v0 for pearl"):

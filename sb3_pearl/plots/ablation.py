@@ -1,15 +1,16 @@
 """A hyperparameter ablation: final meta-test return against the value of one hyperparameter.
 
 The paper's RBF ablation (return against the number of RBF units k) is
-``ablation LOGDIR --env ENV --key policy_kwargs.n_rbf`` over runs made with ``sweep.py --grid
-"policy_kwargs.n_rbf:[3, 5, 9, 12, 15]"``. Runs are grouped by the key's value in their ``config.yml``
-(a run that does not set it has the policy's default where one is known, e.g. k = 9); each point is the
-mean over seeds of the final return, with the seeds' standard deviation as error bar.
+``ablation LOGDIR [LOGDIR ...] --env ENV --key policy_kwargs.n_rbf`` over runs made with ``sweep.py --grid
+"policy_kwargs.n_rbf:[3, 5, 12, 15]"`` and the main grid's runs, which have the default k = 9. Runs are
+grouped by the key's value in their ``config.yml`` (a run that does not set it has the policy's default
+where one is known, e.g. k = 9); each point is the mean over seeds of the final return, with the seeds'
+standard deviation as error bar.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +35,14 @@ def dotted_value(hyperparams: Mapping[str, Any], key: str) -> Any:
     return value
 
 
-def ablation_points(logdir: str | Path, env_id: str, key: str, algo: str) -> dict[Any, list[float]]:
-    """Final returns of ``algo``'s runs on ``env_id``, grouped by the value of ``key``."""
-    runs = load_env_runs(logdir, env_id, [algo])[algo]  # raises PlotError if there are none
+def ablation_points(
+    logdirs: str | Path | Sequence[str | Path], env_id: str, key: str, algo: str
+) -> dict[Any, list[float]]:
+    """Final returns of ``algo``'s runs on ``env_id`` in one or several log folders, grouped by the value
+    of ``key``. Each log folder must hold runs of ``algo`` on ``env_id``."""
+    folders = [logdirs] if isinstance(logdirs, str | Path) else list(logdirs)
+    # load_env_runs raises PlotError, naming what the folder holds, if it has no such runs.
+    runs = [run for logdir in folders for run in load_env_runs(logdir, env_id, [algo])[algo]]
     points: dict[Any, list[float]] = {}
     for run in runs:
         value = dotted_value(load_config(run.path).get("hyperparams") or {}, key)
@@ -48,9 +54,12 @@ def ablation_points(logdir: str | Path, env_id: str, key: str, algo: str) -> dic
     return points
 
 
-def ablation_figure(logdir: str | Path, env_id: str, key: str, algo: str = "rbf_pearl") -> Figure:
-    """Final meta-test return (mean and std over seeds) against the values of ``key``."""
-    points = ablation_points(logdir, env_id, key, algo)
+def ablation_figure(
+    logdirs: str | Path | Sequence[str | Path], env_id: str, key: str, algo: str = "rbf_pearl"
+) -> Figure:
+    """Final meta-test return (mean and std over seeds) against the values of ``key``, over the runs of
+    one or several log folders."""
+    points = ablation_points(logdirs, env_id, key, algo)
     values = sorted(points)
     means = np.array([np.mean(points[value]) for value in values])
     stds = np.array([np.std(points[value]) for value in values])

@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     frozen.add_argument("logdirs", nargs="+", metavar="LOGDIR", help="log folders of the frozen and ordinary runs")
     frozen.add_argument("--env", required=True, help="env id, e.g. SocialRL/GazeControl-v0")
     ablation = add("ablation", "final meta-test return against the values of one hyperparameter (RBF units k)")
-    ablation.add_argument("logdir")
+    ablation.add_argument("logdirs", nargs="+", metavar="LOGDIR", help="log folders of the runs (e.g. grid and main)")
     ablation.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     ablation.add_argument("--key", default="policy_kwargs.n_rbf", help="dotted hyperparameter (default: k)")
     ablation.add_argument("--algo", default="rbf_pearl", help="algorithm folder (default rbf_pearl)")
@@ -94,7 +94,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "frozen":
         return frozen_encoder_figure(args.logdirs, args.env)
     if args.command == "ablation":
-        return ablation_figure(args.logdir, args.env, args.key, args.algo)
+        return ablation_figure(args.logdirs, args.env, args.key, args.algo)
     if args.command == "trajectories":
         return trajectories_figure(args.run_dir, seed=args.seed)
     return rbf_figure(args.run_dir, args.dim, args.tasks, args.seed)
