@@ -378,10 +378,21 @@ def new_run_dir(log_folder: str | pathlib.Path, algo: str, env_id: str) -> pathl
 
 def same_config(a: RunConfig, b: RunConfig) -> bool:
     """Whether two configurations describe the same run: every value equal (as the plain data config.yml
-    holds) but the device, which says where a run trains, not what it is."""
+    holds) but the device, which says where a run trains, not what it is.
+
+    A hyperparameter that one config lacks and the other holds at the constructor's default counts as
+    equal: a config.yml written before that constructor argument existed describes the same run.
+    """
 
     def identity(config: RunConfig) -> dict[str, Any]:
-        return {key: value for key, value in plain(dataclasses.asdict(config)).items() if key != "device"}
+        data = {key: value for key, value in plain(dataclasses.asdict(config)).items() if key != "device"}
+        defaults = plain(constructor_defaults(config.algo)) if config.algo in ALGORITHMS else {}
+        data["hyperparams"] = {
+            key: value
+            for key, value in (data.get("hyperparams") or {}).items()
+            if key not in defaults or value != defaults[key]
+        }
+        return data
 
     return identity(a) == identity(b)
 

@@ -24,6 +24,7 @@ from sb3_pearl.experiment import (
     resume,
     run,
     run_or_continue,
+    same_config,
 )
 from sb3_pearl.hyperparams import ConfigError, parse_overrides
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF
@@ -380,6 +381,20 @@ def test_continue_skips_finished_runs_resumes_killed_ones_and_starts_missing_one
     started, action = run_or_continue(other_seed, tmp_path, verbose=0)
     assert (started.name, action) == ("SocialRL-PointRobot-v0_2", "started")
     assert sorted(path.name for path in (tmp_path / "rbf_pearl").iterdir()) == [killed.name, started.name]
+
+
+def test_a_config_from_before_a_new_argument_is_the_same_run():
+    # freeze_encoder was added to PEARL after runs had written their config.yml without it: such a run
+    # is the same run as today's resolved config (the argument at its default), not a new one.
+    config = resolve_config("rbf_pearl", "SocialRL/PointRobot-v0", device="cpu")
+    older = dataclasses.replace(
+        config, hyperparams={key: value for key, value in config.hyperparams.items() if key != "freeze_encoder"}
+    )
+    assert same_config(older, config) and same_config(config, older)
+    # At a value other than the default it is another run.
+    frozen = dataclasses.replace(config, hyperparams={**config.hyperparams, "freeze_encoder": True})
+    assert not same_config(older, frozen)
+    assert not same_config(config, resolve_config("rbf_pearl", "SocialRL/PointRobot-v0", seed=1, device="cpu"))
 
 
 @pytest.mark.parametrize(
