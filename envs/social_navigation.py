@@ -16,6 +16,48 @@ from envs.weight_tasks import ConvexWeightTasks
 COMPONENT_NAMES = ("goal", "collision", "social", "approach", "velocity")
 HUMAN_FEATURES = 5  # x, y, vx, vy, heading
 ROBOT_FEATURES = 7  # x, y, heading, linear velocity, angular velocity, goal x, goal y
+OBSERVATION_KINDS = ("raw", "scaled")
+
+
+def heading_indices(n_humans: int) -> list[int]:
+    """Indices of the angles in the raw observation: each human's heading, then the robot's."""
+    return [HUMAN_FEATURES * i + 4 for i in range(n_humans)] + [HUMAN_FEATURES * n_humans + 2]
+
+
+class ObservationScaling:
+    """The raw observation in [-1, 1]: angles as (cos, sin) in their place, the rest linear from its bounds.
+
+    :param low: lower bounds of the raw observation.
+    :param high: upper bounds of the raw observation (``> low`` for every non-angle entry).
+    :param angles: indices of the raw entries that are angles (rad).
+    """
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, angles: list[int]):
+        linear_sources, linear_targets, angle_targets = [], [], []
+        for index in range(len(low)):
+            position = len(linear_targets) + 2 * len(angle_targets)
+            if index in angles:
+                angle_targets.append(position)
+            else:
+                linear_sources.append(index)
+                linear_targets.append(position)
+        self.size = len(low) + len(angles)
+        self._angles = np.array(angles)
+        self._angle_targets = np.array(angle_targets)
+        self._linear_sources = np.array(linear_sources)
+        self._linear_targets = np.array(linear_targets)
+        self._low = low[linear_sources].astype(np.float64)
+        self._span = (high[linear_sources] - low[linear_sources]).astype(np.float64)
+
+    def __call__(self, raw: np.ndarray) -> np.ndarray:
+        scaled = np.empty(self.size, dtype=np.float32)
+        scaled[self._linear_targets] = 2.0 * (raw[self._linear_sources] - self._low) / self._span - 1.0
+        angles = raw[self._angles].astype(np.float64)
+        scaled[self._angle_targets] = np.cos(angles)
+        scaled[self._angle_targets + 1] = np.sin(angles)
+        return np.clip(scaled, -1.0, 1.0)
+
+
 _MAX_PLACEMENT_TRIES = 100  # batches of candidate start layouts before giving up (see _sample_humans)
 # Reward constants (ENVIRONMENTS.md 4), shared by the pure reward function and the env's defaults.
 ROOM_SIZE = (15.0, 10.0)
@@ -92,6 +134,13 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
     | 28-29  | robot linear velocity (m/s) and angular velocity (rad/s) of the last action    |
     | 30-31  | robot goal x, y (m)                                                            |
 
+    With ``observation="scaled"`` the same quantities come as ``Box(-1, 1, (38,))``: every heading as
+    its (cos, sin) pair in its place (per human x, y, vx, vy, cos, sin; then robot x, y, cos, sin, linear
+    and angular velocity, goal x, y), every other value mapped linearly from its bounds above to [-1, 1].
+    The raw layout mixes 15 m positions, 15 rad/s and a heading that jumps at +-pi; SAC told the
+    goal-only task reaches goals with the scaled one and stays at the static robot's level with the raw
+    one (``experiments/nav_sac_probe.py``), so the hyperparameter files train on ``scaled``.
+
     **Action** ``Box(-1, 1, (2,))``: (angular, linear), rescaled to [-15, 15] rad/s and [-2, 2] m/s.
     ``heading += omega dt``, then ``position += v dt (cos, sin)``, kept inside the room.
 
@@ -141,6 +190,7 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
     :param approach_angle: ``theta_th`` (degrees).
     :param goal_distance_scale: ``D`` (m); ``None`` uses the room's diagonal (18.03 m).
     :param clip_social: cap the social component at 0.
+    :param observation: ``"raw"`` (the 32 values in their units) or ``"scaled"`` (38 values in [-1, 1]).
     :param render_mode: ``None`` or ``"rgb_array"``.
     """
 
@@ -181,6 +231,7 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
         approach_angle: float = APPROACH_ANGLE_DEGREES,
         goal_distance_scale: float | None = None,
         clip_social: bool = False,
+        observation: str = "raw",
         render_mode: str | None = None,
     ):
         width, height = (float(v) for v in room_size)
@@ -245,6 +296,8 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
             raise ValueError(f"goal_distance_scale must be > 0 or None (the room diagonal), got {goal_distance_scale}.")
         if interaction_horizon is not None and not interaction_horizon >= 0:
             raise ValueError(f"interaction_horizon must be >= 0 or None (time_step), got {interaction_horizon}.")
+        if observation not in OBSERVATION_KINDS:
+            raise ValueError(f"observation must be one of {', '.join(OBSERVATION_KINDS)}, got {observation!r}.")
         check_render_mode(render_mode, self.metadata["render_modes"])
 
         self.room_size = np.array([width, height])
@@ -294,9 +347,14 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
         robot_high = np.array([width, height, np.pi, max_linear_velocity, max_angular_velocity, width, height])
         low = np.concatenate([np.tile(human_low, self.n_humans), robot_low]).astype(np.float32)
         high = np.concatenate([np.tile(human_high, self.n_humans), robot_high]).astype(np.float32)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_kind = observation
         self._observation_low, self._observation_high = low, high
+        if observation == "scaled":
+            self._scaling = ObservationScaling(low, high, heading_indices(self.n_humans))
+            self.observation_space = spaces.Box(-1.0, 1.0, shape=(self._scaling.size,), dtype=np.float32)
+        else:
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._observation = np.zeros(len(low), dtype=np.float32)
         self._human_block = self._observation[: HUMAN_FEATURES * self.n_humans].reshape(self.n_humans, HUMAN_FEATURES)
         self._goals_reached = 0
@@ -446,7 +504,8 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
         robot[2] = self._robot_heading
         robot[3:5] = self._robot_velocity
         robot[5:7] = self._goal
-        return np.minimum(np.maximum(self._observation, self._observation_low), self._observation_high)
+        raw = np.minimum(np.maximum(self._observation, self._observation_low), self._observation_high)
+        return self._scaling(raw) if self.observation_kind == "scaled" else raw
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -71,6 +71,8 @@ SocialRL/GazeControlNonLinear-v0:
     n_inner_episodes: 10
 
 SocialRL/SocialNavigation-v0:    # 500-step episodes
+  env_kwargs:
+    observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 250000
   eval_freq: 1                   # 10,000 steps per iteration
   paper:

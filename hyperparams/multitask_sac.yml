@@ -84,6 +84,8 @@ SocialRL/GazeControlNonLinear-v0:
     buffer_size: 500000
 
 SocialRL/SocialNavigation-v0:
+  env_kwargs:
+    observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 250000
   eval_freq: 7500               # PEARL: every 3 iterations of 5 x 500 steps
   learning_starts: 50000        # PEARL: 100 tasks x 500

@@ -102,6 +102,8 @@ SocialRL/GazeControlNonLinear-v0:
     buffer_size: 20000           # 100 tasks x 20,000 x 996 features = 8 GB; a task collects about 18,000
 
 SocialRL/SocialNavigation-v0:
+  env_kwargs:
+    observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 250000
   latent_dim: 5
   policy_kwargs:

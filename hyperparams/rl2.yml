@@ -63,6 +63,8 @@ SocialRL/GazeControlNonLinear-v0:
     eval_freq: 50000
 
 SocialRL/SocialNavigation-v0:    # a trial: 200 + 500 steps
+  env_kwargs:
+    observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 250000
   eval_freq: 7500
   n_steps: 7000

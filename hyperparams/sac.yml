@@ -72,6 +72,8 @@ SocialRL/GazeControlNonLinear-v0:
     gradient_steps: 2
 
 SocialRL/SocialNavigation-v0:
+  env_kwargs:
+    observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 30000
   eval_freq: 1500
   train_freq: 5               # PEARL: 500 gradient steps per 5 x 500 steps

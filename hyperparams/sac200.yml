@@ -30,4 +30,6 @@ SocialRL/PointRobot-v0:
 SocialRL/Racer-v0: {}
 SocialRL/GazeControl-v0: {}
 SocialRL/GazeControlNonLinear-v0: {}
-SocialRL/SocialNavigation-v0: {}
+SocialRL/SocialNavigation-v0:
+  env_kwargs:
+    observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)

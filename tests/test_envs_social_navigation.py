@@ -30,6 +30,38 @@ def test_spaces():
     assert env.action_space.shape == (2,)
 
 
+def test_scaled_observation_is_the_raw_one_in_minus_one_one_with_angles_as_cos_sin():
+    raw_env, scaled_env = SocialNavigationEnv(), SocialNavigationEnv(observation="scaled")
+    assert scaled_env.observation_space.shape == (38,)
+    raw, _ = raw_env.reset(seed=3)
+    scaled, _ = scaled_env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # the same actions from the same start: the same state in both encodings
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        raw, *_ = raw_env.step(action)
+        scaled, *_ = scaled_env.step(action)
+    assert scaled_env.observation_space.contains(scaled)
+    width, height = 15.0, 10.0
+    human_speed = 1.3 * 1.8
+    for i in range(5):
+        x, y, vx, vy, heading = raw[5 * i : 5 * i + 5]
+        expected = [2 * x / width - 1, 2 * y / height - 1, vx / human_speed, vy / human_speed]
+        np.testing.assert_allclose(scaled[6 * i : 6 * i + 4], expected, atol=1e-5)
+        np.testing.assert_allclose(scaled[6 * i + 4 : 6 * i + 6], [math.cos(heading), math.sin(heading)], atol=1e-5)
+    x, y, heading, linear, angular, goal_x, goal_y = raw[25:]
+    expected = [
+        2 * x / width - 1,
+        2 * y / height - 1,
+        math.cos(heading),
+        math.sin(heading),
+        linear / 2.0,
+        angular / 15.0,
+        2 * goal_x / width - 1,
+        2 * goal_y / height - 1,
+    ]
+    np.testing.assert_allclose(scaled[30:], expected, atol=1e-5)
+
+
 def test_a_robot_half_a_metre_from_a_human_is_penalised():
     env = SocialNavigationEnv()
     env.reset(seed=0)
@@ -264,6 +296,7 @@ def test_social_force_model_step_caps_speed():
         ({"fov_angle": 200.0}, "fov_angle"),
         ({"robot_start": (20.0, 5.0)}, "robot_start"),
         ({"repulsion_strength": -1.0}, "repulsion_strength"),
+        ({"observation": "normalised"}, "observation must be one of raw, scaled"),
     ],
 )
 def test_bad_constructor_arguments_raise_clear_errors(kwargs, message):
