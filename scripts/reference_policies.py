@@ -304,6 +304,10 @@ return expected over the whole task distribution, a steadier number than the 20-
   robot's along its direction of motion; the ellipse horizon is the time step. Order within a step: the
   humans react to the robot's current motion, then the robot moves, then the components are computed; a
   reached robot goal is redrawn after the reward. Distances in the components are centre to centre.
+  The observation comes raw (32 values in metres, m/s and radians, the default) or, with
+  `observation="scaled"`, as 38 values in [-1, 1] with every heading as (cos, sin); the hyperparameter
+  files train on the scaled one, because SAC learns to reach goals from it and not from the raw one
+  (`experiments/nav_sac_probe.py`, results in `results/diagnostics/nav_probe/`).
 
 ## Pictures
 
