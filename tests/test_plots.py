@@ -361,9 +361,14 @@ def test_compute_table_reports_cpu_minutes_per_cell(logdir):
         for seed in range(1, len(runs) + 1):
             run_dir = logdir / algo / f"{plots.env_slug(env_id)}_{seed}"
             if algo == "sac200":
-                write_csv(run_dir, ["time/total_timesteps", "time/task_cpu_seconds"], [["200", "30"], ["400", "30"]])
+                header = ["time/total_timesteps", "time/task_seconds", "time/task_cpu_seconds"]
+                write_csv(run_dir, header, [["200", "50", "30"], ["400", "50", "30"]])
             elif algo == "rbf_pearl" and env_id == RACER:
                 write_csv(run_dir, ["time/total_timesteps", "time/time_elapsed"], [["100", "60"], ["300", "600"]])
+            elif algo == "pearl" and seed == 2 and env_id == POINT:
+                # Killed at 120 s wall before CPU time was logged, resumed with it: 120 s wall + 120 s CPU.
+                rows = [["100", "60", ""], ["200", "120", ""], ["200", "10", "30"], ["300", "100", "120"]]
+                write_csv(run_dir, ["time/total_timesteps", "time/time_elapsed", "time/cpu_seconds"], rows)
             elif algo == "pearl" and seed == 2:
                 rows = [["100", "60"], ["200", "120"], ["200", "30"], ["300", "120"]]
                 write_csv(run_dir, ["time/total_timesteps", "time/cpu_seconds"], rows)
@@ -371,8 +376,10 @@ def test_compute_table_reports_cpu_minutes_per_cell(logdir):
                 write_csv(run_dir, ["time/total_timesteps", "time/cpu_seconds"], [["100", "60"], ["300", "180"]])
     table = plots.compute_table(logdir)
     rows = table_rows(table)
-    assert rows["PEARL"] == ["3.5 (3-4) min, 2 runs", "3.5 (3-4) min, 2 runs"]  # 180 s and 120 + 120 s
+    # 180 s, and 120 + 120 s of CPU on the racer, 120 s wall + 120 s CPU on the point robot.
+    assert rows["PEARL"] == ["3.5 (3-4) min, 2 runs", "3.5 (3-4) min wall, 2 runs"]
     # Columns in the paper's order: the racer, then the point robot.
     assert rows["SAC-200"] == ["n/a", "1.0 (1-1) min, 2 runs"]
     assert rows["RBF-PEARL"] == ["10.0 (10-10) min wall, 2 runs", "3.0 (3-3) min, 3 runs"]
-    assert "In all: " in table and "CPU hours and 0.3 wall hours." in table
+    # CPU: 7 runs x 180 s + 240 s + 120 s + SAC-200 2 x 60 s = 1740 s; wall: 2 x 600 s + 120 s = 1320 s.
+    assert "In all: 0.5 CPU hours and 0.4 wall hours." in table

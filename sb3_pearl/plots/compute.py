@@ -27,40 +27,71 @@ TASK_WALL_KEY = "time/task_seconds"
 
 @dataclass(frozen=True)
 class RunCompute:
-    """What one run took: seconds, whether they are CPU (True) or wall (False), and the steps reached."""
+    """What one run took: CPU seconds, wall seconds of the parts that logged no CPU time, steps reached."""
 
-    seconds: float
-    is_cpu: bool
+    cpu_seconds: float
+    wall_seconds: float
     timesteps: int
+
+    @property
+    def seconds(self) -> float:
+        """All of the run's time, CPU and wall together (NaN if it logged neither)."""
+        return self.cpu_seconds + self.wall_seconds
+
+    @property
+    def is_cpu(self) -> bool:
+        """Whether every part of the run logged CPU time."""
+        return self.wall_seconds == 0
+
+
+def segment_ends(counter: np.ndarray) -> list[int]:
+    """Row indices where the segments of a counter that restarts at each resume end.
+
+    A segment ends where the next logged value is smaller (the counter restarted); NaN entries (rows
+    that did not log the key) are skipped. The last logged row ends the last segment.
+    """
+    logged = np.flatnonzero(~np.isnan(counter))
+    if len(logged) == 0:
+        return []
+    restarts = np.flatnonzero(np.diff(counter[logged]) < 0)
+    return [int(logged[i]) for i in restarts] + [int(logged[-1])]
 
 
 def segment_total(counter: np.ndarray) -> float:
-    """Total of a counter that restarts at each resume: the sum of each segment's last value.
-
-    A segment ends where the next logged value is smaller (the counter restarted). NaN entries (rows
-    that did not log the key) are ignored.
-    """
-    values = counter[~np.isnan(counter)]
-    if len(values) == 0:
-        return math.nan
-    restarts = np.flatnonzero(np.diff(values) < 0)
-    return float(values[restarts].sum() + values[-1])
+    """Total of a counter that restarts at each resume: the sum of each segment's last value (NaN if unlogged)."""
+    ends = segment_ends(counter)
+    return float(counter[ends].sum()) if ends else math.nan
 
 
 def run_compute(run_dir: Path) -> RunCompute:
-    """The CPU seconds (or, for older runs, wall seconds) and final environment steps of one run folder."""
+    """The compute of one run folder: CPU seconds where they were logged, else wall seconds, and its steps.
+
+    A resumed run is cut into segments where SB3's wall clock restarts; each segment counts its CPU time
+    if it logged ``time/cpu_seconds`` (runs made before that key existed did not) and its wall time
+    otherwise, so a run that was started without the key and resumed with it is counted whole.
+    """
     progress = read_progress(run_dir / "progress.csv")
     steps = progress.get("time/total_timesteps", np.array([math.nan]))
     timesteps = int(np.nanmax(steps)) if not np.all(np.isnan(steps)) else 0
-    for key, is_cpu, total in (
-        (CPU_KEY, True, segment_total),
-        (TASK_CPU_KEY, True, np.nansum),
-        (WALL_KEY, False, segment_total),
-        (TASK_WALL_KEY, False, np.nansum),
-    ):
-        if key in progress and not np.all(np.isnan(progress[key])):
-            return RunCompute(float(total(progress[key])), is_cpu, timesteps)
-    return RunCompute(math.nan, False, timesteps)
+    rows = len(steps)
+    nan = np.full(rows, math.nan)
+    if not np.all(np.isnan(progress.get(TASK_WALL_KEY, nan))):  # SAC-200: one row per test task
+        task_cpu = progress.get(TASK_CPU_KEY, nan)
+        if not np.any(np.isnan(task_cpu)):
+            return RunCompute(float(task_cpu.sum()), 0.0, timesteps)
+        return RunCompute(0.0, float(np.nansum(progress[TASK_WALL_KEY])), timesteps)
+    wall, cpu = progress.get(WALL_KEY, nan), progress.get(CPU_KEY, nan)
+    if np.all(np.isnan(wall)):
+        return RunCompute(segment_total(cpu), 0.0, timesteps)  # NaN if it logged no time at all
+    cpu_seconds, wall_seconds, start = 0.0, 0.0, 0
+    for end in segment_ends(wall):
+        segment_cpu = cpu[start : end + 1]
+        if np.all(np.isnan(segment_cpu)):
+            wall_seconds += float(wall[end])
+        else:
+            cpu_seconds += segment_total(segment_cpu)
+        start = end + 1
+    return RunCompute(cpu_seconds, wall_seconds, timesteps)
 
 
 def format_compute(runs: Sequence[RunCompute]) -> str:
@@ -91,14 +122,14 @@ def compute_table(logdir: str | Path, envs: Sequence[str] | None = None) -> str:
     lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
     for algo in sort_algos(list(cells)):
         lines.append(f"| {algo_name(algo)} | {' | '.join(cells[algo].get(env_id, 'n/a') for env_id in env_ids)} |")
-    cpu_hours = sum(run.seconds for run in totals if run.is_cpu and not math.isnan(run.seconds)) / 3600
-    wall_hours = sum(run.seconds for run in totals if not run.is_cpu and not math.isnan(run.seconds)) / 3600
+    cpu_hours = sum(run.cpu_seconds for run in totals if not math.isnan(run.seconds)) / 3600
+    wall_hours = sum(run.wall_seconds for run in totals if not math.isnan(run.seconds)) / 3600
     in_all = [f"{hours:.1f} {kind} hours" for hours, kind in ((cpu_hours, "CPU"), (wall_hours, "wall")) if hours]
     lines += [
         "",
         "Minutes of CPU time per run (mean, with the range over runs), from each run's progress.csv "
         "(`time/cpu_seconds`, summed over the segments of a resumed run; SAC-200: the sum over its test "
-        'tasks); "wall": the cell has runs that logged only the wall clock. In all: '
+        'tasks); "wall": the cell has runs (or parts of runs) that logged only the wall clock. In all: '
         + (" and ".join(in_all) or "nothing logged")
         + ".",
     ]
