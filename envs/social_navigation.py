@@ -396,6 +396,15 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
             self._human_goals = np.array(human_goals, dtype=np.float64).reshape(self.n_humans, 2)
         return self._observe()
 
+    def scene(self) -> dict[str, np.ndarray]:
+        """Copies of the positions in metres, whatever the observation's encoding: ``robot`` (2,),
+        ``humans`` (n_humans, 2) and the robot's current ``goal`` (2,)."""
+        return {
+            "robot": self._robot_position.copy(),
+            "humans": self._human_positions.copy(),
+            "goal": np.array(self._goal, dtype=np.float64),
+        }
+
     def reward_components(self) -> dict[str, float]:
         """The raw reward components of the current state."""
         return social_navigation_reward_components(

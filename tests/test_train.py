@@ -491,6 +491,9 @@ def test_trajectory_plot_renders_from_a_tiny_social_navigation_run(tmp_path):
     assert [axis.get_title().split(" (return")[0] for axis in panels] == list(plots.PAPER_WEIGHTS)
     # Five humans' paths and start markers per panel; the robot's path is a scatter coloured by time step.
     assert all(len(axis.get_lines()) == 10 and axis.collections for axis in panels)
+    # Drawn in metres from the scene, not from the (scaled, [-1, 1]) observation: the robot starts at (14, 5).
+    assert plots.load_config(run_dir)["env_kwargs"] == {"observation": "scaled"}
+    np.testing.assert_allclose(panels[0].collections[0].get_offsets()[0], [14.0, 5.0])
     assert train_cli(tmp_path, "rbf_pearl") == 0
     with pytest.raises(PlotError, match="draws SocialRL/SocialNavigation-v0 runs"):
         plots.trajectories_figure(tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1")

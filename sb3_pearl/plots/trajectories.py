@@ -3,8 +3,8 @@
 For each weight vector (a task of ``SocialRL/SocialNavigation-v0``: weights of goal, collision, social,
 approach, velocity) the run's final model adapts with the run's meta-test protocol, then one
 deterministic episode runs from the same start state. The panel draws the room, the humans' paths (grey)
-and the robot's path coloured by time step, with the robot's goals as stars. Everything drawn comes from
-the observations (humans, robot and goal positions are part of them).
+and the robot's path coloured by time step, with the robot's goals as stars. The positions come from the
+env's ``scene()`` at every step, so the figure is the same for the raw and the scaled observation.
 """
 
 from __future__ import annotations
@@ -26,37 +26,39 @@ PAPER_WEIGHTS = {
     "goal 0.75 + approach 0.25": (0.75, 0.0, 0.0, 0.25, 0.0),
     "goal 0.75 + social 0.25": (0.75, 0.0, 0.25, 0.0, 0.0),
 }
-N_HUMAN_VALUES = 5  # x, y, vx, vy, heading per human
-ROBOT_XY, GOAL_XY = slice(25, 27), slice(30, 32)
 
 
-def adapted_episode(model, env, weights: Sequence[float], n_explore_steps: int, posterior: str, seed: int):
-    """Observations ``[steps + 1, obs_dim]`` and return of one deterministic episode after adapting to ``weights``."""
+def adapted_episode(
+    model, env, weights: Sequence[float], n_explore_steps: int, posterior: str, seed: int
+) -> tuple[dict[str, np.ndarray], float]:
+    """The scene at every step of one deterministic episode after adapting to ``weights``, and its return.
+
+    Returns ``{"robot": [steps + 1, 2], "humans": [steps + 1, n_humans, 2], "goal": [steps + 1, 2]}`` (m).
+    """
     env.unwrapped.set_task(np.asarray(weights, dtype=np.float64))
     model.adapt(env, n_steps=n_explore_steps, posterior=posterior, seed=seed)
     observation, _ = env.reset(seed=seed)
-    observations, total, done = [observation], 0.0, False
+    scenes, total, done = [env.unwrapped.scene()], 0.0, False
     while not done:
         action, _ = model.predict(observation, deterministic=True)
         observation, reward, terminated, truncated, _ = env.step(action)
-        observations.append(observation)
+        scenes.append(env.unwrapped.scene())
         total += float(reward)
         done = terminated or truncated
-    return np.stack(observations), total
+    return {key: np.stack([scene[key] for scene in scenes]) for key in scenes[0]}, total
 
 
-def draw_episode(figure: Figure, axis, observations: np.ndarray, room: np.ndarray, title: str) -> None:
+def draw_episode(figure: Figure, axis, scenes: dict[str, np.ndarray], room: np.ndarray, title: str) -> None:
     """Room, humans' paths, the robot's path coloured by time step and the goals on one panel."""
-    n_humans = ROBOT_XY.start // N_HUMAN_VALUES
     axis.add_patch(Rectangle((0, 0), room[0], room[1], fill=False, edgecolor="black"))
-    for human in range(n_humans):
-        path = observations[:, N_HUMAN_VALUES * human : N_HUMAN_VALUES * human + 2]
+    for human in range(scenes["humans"].shape[1]):
+        path = scenes["humans"][:, human]
         axis.plot(path[:, 0], path[:, 1], color="0.6", linewidth=0.8)
         axis.plot(*path[0], marker="o", color="0.6", markersize=3)
-    robot = observations[:, ROBOT_XY]
+    robot = scenes["robot"]
     steps = np.arange(len(robot))
     points = axis.scatter(robot[:, 0], robot[:, 1], c=steps, cmap="viridis", s=4, zorder=3)
-    goals = np.unique(observations[:, GOAL_XY], axis=0)
+    goals = np.unique(scenes["goal"], axis=0)
     axis.scatter(goals[:, 0], goals[:, 1], marker="*", s=80, color="tab:red", zorder=4, label="robot goals")
     axis.set(xlim=(0, room[0]), ylim=(0, room[1]), aspect="equal", title=title, xlabel="x (m)", ylabel="y (m)")
     figure.colorbar(points, ax=axis, label="time step", shrink=0.8)
@@ -89,8 +91,8 @@ def trajectories_figure(
             raise PlotError(
                 f"Weights {title!r} have {len(vector)} entries; the task weights {env.unwrapped.task_components}."
             )
-        observations, total = adapted_episode(model, env, vector, n_explore_steps, posterior, seed)
-        draw_episode(figure, axis, observations, room, f"{title} (return {total:.1f})")
+        scenes, total = adapted_episode(model, env, vector, n_explore_steps, posterior, seed)
+        draw_episode(figure, axis, scenes, room, f"{title} (return {total:.1f})")
     for axis in axes[len(weights) :]:
         axis.set_visible(False)
     figure.suptitle(f"{run_label(Path(run_dir))}: adapted behaviour, seed {seed}")
