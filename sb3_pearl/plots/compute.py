@@ -27,11 +27,10 @@ TASK_WALL_KEY = "time/task_seconds"
 
 @dataclass(frozen=True)
 class RunCompute:
-    """What one run took: CPU seconds, wall seconds of the parts that logged no CPU time, steps reached."""
+    """What one run took: CPU seconds, and wall seconds of the parts that logged no CPU time."""
 
     cpu_seconds: float
     wall_seconds: float
-    timesteps: int
 
     @property
     def seconds(self) -> float:
@@ -64,25 +63,22 @@ def segment_total(counter: np.ndarray) -> float:
 
 
 def run_compute(run_dir: Path) -> RunCompute:
-    """The compute of one run folder: CPU seconds where they were logged, else wall seconds, and its steps.
+    """The compute of one run folder: CPU seconds where they were logged, else wall seconds.
 
     A resumed run is cut into segments where SB3's wall clock restarts; each segment counts its CPU time
     if it logged ``time/cpu_seconds`` (runs made before that key existed did not) and its wall time
     otherwise, so a run that was started without the key and resumed with it is counted whole.
     """
     progress = read_progress(run_dir / "progress.csv")
-    steps = progress.get("time/total_timesteps", np.array([math.nan]))
-    timesteps = int(np.nanmax(steps)) if not np.all(np.isnan(steps)) else 0
-    rows = len(steps)
-    nan = np.full(rows, math.nan)
+    nan = np.full(len(next(iter(progress.values()))), math.nan)  # a key the run did not log
     if not np.all(np.isnan(progress.get(TASK_WALL_KEY, nan))):  # SAC-200: one row per test task
         task_cpu = progress.get(TASK_CPU_KEY, nan)
         if not np.any(np.isnan(task_cpu)):
-            return RunCompute(float(task_cpu.sum()), 0.0, timesteps)
-        return RunCompute(0.0, float(np.nansum(progress[TASK_WALL_KEY])), timesteps)
+            return RunCompute(float(task_cpu.sum()), 0.0)
+        return RunCompute(0.0, float(np.nansum(progress[TASK_WALL_KEY])))
     wall, cpu = progress.get(WALL_KEY, nan), progress.get(CPU_KEY, nan)
     if np.all(np.isnan(wall)):
-        return RunCompute(segment_total(cpu), 0.0, timesteps)  # NaN if it logged no time at all
+        return RunCompute(segment_total(cpu), 0.0)  # NaN if it logged no time at all
     cpu_seconds, wall_seconds, start = 0.0, 0.0, 0
     for end in segment_ends(wall):
         segment_cpu = cpu[start : end + 1]
@@ -91,7 +87,7 @@ def run_compute(run_dir: Path) -> RunCompute:
         else:
             cpu_seconds += segment_total(segment_cpu)
         start = end + 1
-    return RunCompute(cpu_seconds, wall_seconds, timesteps)
+    return RunCompute(cpu_seconds, wall_seconds)
 
 
 def format_compute(runs: Sequence[RunCompute]) -> str:
