@@ -14,17 +14,28 @@ A grid too long for one sitting is run again with ``--continue``: every cell who
 already has a finished run folder is skipped, an unfinished one (killed, say, at the end of a session) is
 resumed from its checkpoint, and only missing cells start. Do not continue a grid while another process
 still trains some of its cells: their folders look unfinished and would be resumed twice.
+``--status`` says where such a grid stands (each cell finished, unfinished or missing, with its
+folder) and runs nothing; it needs no Ray.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import copy
 import itertools
 import sys
 from typing import Any
 
-from sb3_pearl.experiment import ALGORITHMS, RunConfig, resolve_config, run, run_or_continue
+from sb3_pearl.experiment import (
+    ALGORITHMS,
+    RunConfig,
+    find_run,
+    is_finished,
+    resolve_config,
+    run,
+    run_or_continue,
+)
 from sb3_pearl.hyperparams import SCALES, ConfigError, parse_grid, parse_overrides, set_dotted
 
 
@@ -55,6 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="skip cells with a finished run folder, resume unfinished ones, start the rest",
     )
+    parser.add_argument(
+        "--status",
+        action="store_true",
+        help="run nothing: list every cell as finished, unfinished or missing in the log folder",
+    )
     return parser
 
 
@@ -64,6 +80,29 @@ def grid_point(overrides: dict[str, Any], grid: list[tuple[str, list[Any]]], val
     for (key, _), value in zip(grid, values, strict=True):
         set_dotted(point, key, value)
     return point
+
+
+def cell_state(config: RunConfig, log_folder: str) -> tuple[str, Any]:
+    """Where one cell stands in ``log_folder``: ``("finished" | "unfinished" | "missing", its run folder or
+    None)``, by the same matching of configurations as ``--continue``."""
+    run_dir = find_run(log_folder, config)
+    if run_dir is None:
+        return "missing", None
+    return ("finished" if is_finished(run_dir, config) else "unfinished"), run_dir
+
+
+def print_status(cells: list[tuple[RunConfig, str]], log_folder: str) -> None:
+    """One line per cell (its state, algorithm, env, grid values, seed and folder), then the counts."""
+    counts: collections.Counter[str] = collections.Counter()
+    for config, grid_label in cells:
+        state, run_dir = cell_state(config, log_folder)
+        counts[state] += 1
+        where = f" -> {run_dir}" if run_dir is not None else ""
+        print(f"{state:<10} {config.algo} {config.env_id}{grid_label} seed {config.seed}{where}")
+    print(
+        f"{len(cells)} cells in {log_folder}: {counts['finished']} finished, "
+        f"{counts['unfinished']} unfinished, {counts['missing']} missing."
+    )
 
 
 def train_one(config: RunConfig, log_folder: str, command: list[str], n_threads: int, continue_grid: bool) -> str:
@@ -116,16 +155,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         overrides = parse_overrides(args.hyperparams)
         grid = parse_grid(args.grid)
-        configs = [
-            resolve_config(
-                algo,
-                env_id,
-                seed=seed,
-                scale=args.scale,
-                overrides=grid_point(overrides, grid, values),
-                n_timesteps=args.n_timesteps,
-                eval_posterior=args.eval_posterior,
-                device="cpu",
+        cells = [
+            (
+                resolve_config(
+                    algo,
+                    env_id,
+                    seed=seed,
+                    scale=args.scale,
+                    overrides=grid_point(overrides, grid, values),
+                    n_timesteps=args.n_timesteps,
+                    eval_posterior=args.eval_posterior,
+                    device="cpu",
+                ),
+                "".join(f" {key}={value}" for (key, _), value in zip(grid, values, strict=True)),
             )
             for algo, env_id, values, seed in itertools.product(
                 args.algos, args.envs, itertools.product(*(values for _, values in grid)), args.seeds
@@ -133,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
         ]
     except ConfigError as error:
         parser.exit(2, f"sweep.py: error: {error}\n")
+    if args.status:
+        print_status(cells, args.log_folder)
+        return 0
+    configs = [config for config, _ in cells]
     try:
         import ray  # noqa: F401
     except ImportError:

@@ -10,6 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
+from sb3_pearl.experiment import EVALUATIONS_FILE, resolve_config, run
+from sb3_pearl.hyperparams import parse_overrides
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY_SAC200 = ["n_test_tasks:2", "learning_starts:20", "batch_size:8", "policy_kwargs.net_arch:[16]"]
 
@@ -69,3 +72,33 @@ def test_bad_grid_fails_before_anything_runs(tmp_path):
     assert result.returncode == 2
     assert "Unknown algorithm 'ppo'" in result.stderr
     assert not (tmp_path / "logs").exists()
+
+
+def test_status_lists_every_cell_and_runs_nothing(tmp_path):
+    params = [*TINY_SAC200, "gradient_steps:1"]
+
+    def config(seed: int):
+        return resolve_config(
+            "sac200", "SocialRL/PointRobot-v0", seed=seed, overrides=parse_overrides(params), n_timesteps=40,
+            device="cpu",
+        )  # fmt: skip
+
+    run(config(0), tmp_path / "logs", verbose=0)
+    killed = run(config(1), tmp_path / "logs", verbose=0)
+    (killed / EVALUATIONS_FILE).unlink()  # what a run killed before its end leaves: no final file
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "--seeds", "0", "1", "2", "-f", "logs",
+        "-n", "40", "--status", "-params", *params,
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.splitlines() == [
+        "finished   sac200 SocialRL/PointRobot-v0 seed 0 -> logs/sac200/SocialRL-PointRobot-v0_1",
+        "unfinished sac200 SocialRL/PointRobot-v0 seed 1 -> logs/sac200/SocialRL-PointRobot-v0_2",
+        "missing    sac200 SocialRL/PointRobot-v0 seed 2",
+        "3 cells in logs: 1 finished, 1 unfinished, 1 missing.",
+    ]
+    assert sorted(path.name for path in (tmp_path / "logs" / "sac200").iterdir()) == [
+        "SocialRL-PointRobot-v0_1",
+        "SocialRL-PointRobot-v0_2",
+    ]
