@@ -22,13 +22,14 @@ from sb3_pearl.plots.runs import (
 )
 
 DEFAULT_BOOTSTRAP_REPS = 2000
-# The paper's final returns (its table; SAC-200 on the racer read from its text, "about 30").
-_PAPER_COLUMNS = ("rbf_pearl", "pearl", "vanilla_pearl", "rbf_pearl_fp", "sac200")
+# The paper's final returns (its Table "Final performance", 5 seeds; SAC-200 on the racer read from its
+# text, "about 30"). Its MAML and RL2 rows are garage's implementations on the PEARL runs' step budgets.
+_PAPER_COLUMNS = ("rbf_pearl", "pearl", "vanilla_pearl", "rbf_pearl_fp", "sac200", "maml_ppo", "rl2")
 _PAPER_ROWS = {
-    "SocialRL/GazeControl-v0": (549, 516, 514, 543, None),
-    "SocialRL/GazeControlNonLinear-v0": (542, 460, 469, 518, None),
-    "SocialRL/SocialNavigation-v0": (344, 297, 253, 322, None),
-    "SocialRL/Racer-v0": (65, 56, 56, 72, 30),
+    "SocialRL/GazeControl-v0": (549, 516, 514, 543, None, -99, -89),
+    "SocialRL/GazeControlNonLinear-v0": (542, 460, 469, 518, None, 203, -90),
+    "SocialRL/SocialNavigation-v0": (344, 297, 253, 322, None, -7, 133),
+    "SocialRL/Racer-v0": (65, 56, 56, 72, 30, 51, 48),
 }
 PAPER_RESULTS = {
     (algo, env_id): value
