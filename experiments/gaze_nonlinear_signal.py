@@ -28,8 +28,10 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT / "experiments"))
 sys.path.insert(0, str(ROOT))
 
+from per_task_returns import final_task_returns  # noqa: E402
 from reference_policies import gaze_tracker, random_policy, still_policy  # noqa: E402
 
 import envs  # noqa: E402, F401  (registers the SocialRL envs)
@@ -51,12 +53,6 @@ def episode(env: gym.Env, task, index: int, policy) -> tuple[float, np.ndarray]:
         rewards.append(float(reward))
         done = terminated or truncated
     return float(np.sum(rewards)), np.array(rewards)
-
-
-def final_task_returns(run_dir: pathlib.Path) -> np.ndarray:
-    """A run's last evaluation: its return per test task (mean over that evaluation's episodes)."""
-    with np.load(run_dir / "evaluations.npz") as data:
-        return data["task_returns"][-1].mean(axis=-1)
 
 
 def main() -> None:
