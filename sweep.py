@@ -24,6 +24,7 @@ import argparse
 import collections
 import copy
 import itertools
+import pathlib
 import sys
 from typing import Any
 
@@ -82,7 +83,7 @@ def grid_point(overrides: dict[str, Any], grid: list[tuple[str, list[Any]]], val
     return point
 
 
-def cell_state(config: RunConfig, log_folder: str) -> tuple[str, Any]:
+def cell_state(config: RunConfig, log_folder: str) -> tuple[str, pathlib.Path | None]:
     """Where one cell stands in ``log_folder``: ``("finished" | "unfinished" | "missing", its run folder or
     None)``, by the same matching of configurations as ``--continue``."""
     run_dir = find_run(log_folder, config)
