@@ -160,6 +160,16 @@ def test_table_iqm_interval_contains_the_iqm(logdir):
     assert low <= iqm <= high and low < high
 
 
+def test_table_is_the_same_on_every_call_and_leaves_the_global_random_state_alone(logdir):
+    np.random.seed(123)
+    expected_next = np.random.random()
+    np.random.seed(123)
+    first = plots.final_table(logdir, reps=100)
+    assert np.random.random() == expected_next
+    assert plots.final_table(logdir, reps=100) == first
+    assert plots.final_table(logdir, reps=100, bootstrap_seed=1) != first
+
+
 def test_table_needs_task_returns(tmp_path):
     run_dir = write_run(tmp_path, "pearl", POINT, 1, np.zeros((3, N_TASKS)), META_STEPS)
     np.savez(run_dir / "evaluations.npz", timesteps=META_STEPS, results=np.zeros((3, N_TASKS)))

@@ -66,15 +66,22 @@ def iqm_intervals(
             f"The table needs rliable, which failed to import ({error}). Install it with `pip install rliable`; "
             "with rliable 1.2 (arch 7) also `pip install 'pandas<3'`."
         ) from error
-    with warnings.catch_warnings():
-        # rliable passes a RandomState to arch through an argument that arch deprecates; same numbers.
-        warnings.simplefilter("ignore", FutureWarning)
-        points, intervals = library.get_interval_estimates(
-            scores,
-            lambda matrix: np.array([metrics.aggregate_iqm(matrix)]),
-            reps=reps,
-            random_state=np.random.RandomState(seed),
-        )
+    # rliable 1.2's stratified bootstrap draws its resamples from NumPy's global generator (np.random.choice),
+    # not from the random_state it is given, so the global state is seeded here and restored afterwards.
+    global_state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            # rliable passes a RandomState to arch through an argument that arch deprecates.
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = library.get_interval_estimates(
+                scores,
+                lambda matrix: np.array([metrics.aggregate_iqm(matrix)]),
+                reps=reps,
+                random_state=np.random.RandomState(seed),
+            )
+    finally:
+        np.random.set_state(global_state)
     return {key: (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0])) for key in scores}
 
 
