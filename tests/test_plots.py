@@ -170,6 +170,14 @@ def test_table_is_the_same_on_every_call_and_leaves_the_global_random_state_alon
     assert plots.final_table(logdir, reps=100, bootstrap_seed=1) != first
 
 
+def test_a_cells_interval_does_not_depend_on_the_other_cells():
+    rng = np.random.default_rng(0)
+    cell = rng.normal(size=(3, N_TASKS))
+    alone = plots.iqm_intervals({"pearl": cell}, reps=200)
+    with_others = plots.iqm_intervals({"sac200": rng.normal(size=(2, N_TASKS)), "pearl": cell}, reps=200)
+    assert with_others["pearl"] == alone["pearl"]
+
+
 def test_table_needs_task_returns(tmp_path):
     run_dir = write_run(tmp_path, "pearl", POINT, 1, np.zeros((3, N_TASKS)), META_STEPS)
     np.savez(run_dir / "evaluations.npz", timesteps=META_STEPS, results=np.zeros((3, N_TASKS)))

@@ -57,7 +57,9 @@ def iqm_intervals(
 ) -> dict[str, tuple[float, float, float]]:
     """rliable's interquartile mean of each ``[seeds, tasks]`` matrix with its 95 % bootstrap CI.
 
-    The stratified bootstrap resamples seeds within each task. Returns ``{key: (iqm, low, high)}``.
+    The stratified bootstrap resamples seeds within each task. Each matrix is bootstrapped on its own from the
+    same ``seed``, so a cell's interval does not change when other cells gain runs. Returns
+    ``{key: (iqm, low, high)}``.
     """
     try:
         from rliable import library, metrics
@@ -69,20 +71,23 @@ def iqm_intervals(
     # rliable 1.2's stratified bootstrap draws its resamples from NumPy's global generator (np.random.choice),
     # not from the random_state it is given, so the global state is seeded here and restored afterwards.
     global_state = np.random.get_state()
-    np.random.seed(seed)
+    estimates = {}
     try:
-        with warnings.catch_warnings():
-            # rliable passes a RandomState to arch through an argument that arch deprecates.
-            warnings.simplefilter("ignore", FutureWarning)
-            points, intervals = library.get_interval_estimates(
-                scores,
-                lambda matrix: np.array([metrics.aggregate_iqm(matrix)]),
-                reps=reps,
-                random_state=np.random.RandomState(seed),
-            )
+        for key, matrix in scores.items():
+            np.random.seed(seed)
+            with warnings.catch_warnings():
+                # rliable passes a RandomState to arch through an argument that arch deprecates.
+                warnings.simplefilter("ignore", FutureWarning)
+                points, intervals = library.get_interval_estimates(
+                    {key: matrix},
+                    lambda matrix: np.array([metrics.aggregate_iqm(matrix)]),
+                    reps=reps,
+                    random_state=np.random.RandomState(seed),
+                )
+            estimates[key] = (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0]))
     finally:
         np.random.set_state(global_state)
-    return {key: (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0])) for key in scores}
+    return estimates
 
 
 def column_decimals(values: Sequence[float]) -> int:
