@@ -178,6 +178,23 @@ def test_a_cells_interval_does_not_depend_on_the_other_cells():
     assert with_others["pearl"] == alone["pearl"]
 
 
+def test_table_can_average_each_runs_last_evaluations(logdir):
+    rows = table_rows(plots.final_table(logdir, envs=[POINT], reps=50, last=2))
+    per_seed = np.array([returns[-2:].mean() for returns in RETURNS["rbf_pearl", POINT]])
+    assert rows["RBF-PEARL"][0].replace("**", "").startswith(f"{per_seed.mean():.2f} ± {per_seed.std():.2f} (IQM ")
+    # SAC-200 evaluates once per test task: its one evaluation, whatever `last` is.
+    mean, std = seed_mean_std("sac200", POINT)
+    assert rows["SAC-200"][0].startswith(f"{mean[-1]:.2f} ± {std[-1]:.2f}")
+    assert "Mean of each run's last 2 meta-test returns" in plots.final_table(logdir, envs=[POINT], reps=10, last=2)
+
+
+def test_table_refuses_to_average_more_evaluations_than_a_run_has(logdir):
+    with pytest.raises(PlotError, match=r"last 4 evaluations needs runs with at least that many.*pearl.*\(3\)"):
+        plots.final_table(logdir, envs=[POINT], reps=10, last=4)
+    with pytest.raises(PlotError, match="last must be >= 1"):
+        plots.final_table(logdir, envs=[POINT], reps=10, last=0)
+
+
 def test_table_needs_task_returns(tmp_path):
     run_dir = write_run(tmp_path, "pearl", POINT, 1, np.zeros((3, N_TASKS)), META_STEPS)
     np.savez(run_dir / "evaluations.npz", timesteps=META_STEPS, results=np.zeros((3, N_TASKS)))
@@ -208,6 +225,13 @@ def test_cli_error_exits_with_the_message(logdir, capsys):
         plots.main(["sac", str(logdir), "--env", RACER, "-o", "sac.png"])
     assert exit_info.value.code == 2
     assert "No per-task SAC runs (folder sac/) of SocialRL/Racer-v0" in capsys.readouterr().err
+
+
+def test_cli_table_rejects_a_last_below_one(logdir, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        plots.main(["table", str(logdir), "--last", "0"])
+    assert exit_info.value.code == 2
+    assert "--last must be >= 1 meta-tests, got 0." in capsys.readouterr().err
 
 
 def test_cli_writes_a_png(logdir, tmp_path):

@@ -46,6 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
     table.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples of the IQM CI")
     table.add_argument("--paper", action="store_true", help="add the paper's number to each cell that has one")
+    table.add_argument(
+        "--last",
+        type=int,
+        default=1,
+        help="score a run by its mean over its last N meta-tests (default 1: the final one)",
+    )
     compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
     compute.add_argument("logdir")
     compute.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
@@ -84,7 +90,9 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "table":
         if args.reps < 1:
             raise PlotError(f"--reps must be >= 1, got {args.reps}.")
-        return final_table(args.logdir, args.envs, args.reps, with_paper=args.paper)
+        if args.last < 1:
+            raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
+        return final_table(args.logdir, args.envs, args.reps, with_paper=args.paper, last=args.last)
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)
     if args.command == "collapse":

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_pearl.plots.runs import (
+    LEVEL_ALGOS,
     PER_TASK_ALGOS,
     Evaluations,
     PlotError,
@@ -41,15 +42,30 @@ PAPER_RESULTS = {
 UNRANKED_ALGOS = (*PER_TASK_ALGOS, "oracle_sac")
 
 
-def final_scores(runs: Sequence[Evaluations]) -> np.ndarray:
-    """The score matrix ``[seeds, tasks]`` of the final evaluation, as rliable expects it."""
+def final_scores(runs: Sequence[Evaluations], last: int = 1) -> np.ndarray:
+    """The score matrix ``[seeds, tasks]`` of the final evaluation, as rliable expects it.
+
+    With ``last`` > 1 each task's score is its mean over the run's last ``last`` evaluations, which steadies
+    the ranking where the meta-test return jumps between neighbouring evaluations. SAC-200 and full SAC
+    evaluate once per test task, so their one evaluation is used whatever ``last`` is.
+    """
+    if last < 1:
+        raise PlotError(f"last must be >= 1 evaluations, got {last}.")
     for run in runs:
         if run.task_returns is None:
             raise PlotError(f"{run.path / 'evaluations.npz'} has no 'task_returns' [evaluations, tasks, episodes].")
     n_tasks = {run.path.name: run.task_returns.shape[1] for run in runs}  # type: ignore[union-attr]
     if len(set(n_tasks.values())) != 1:
         raise PlotError(f"The {runs[0].algo} runs evaluated different numbers of tasks: {n_tasks}.")
-    return np.stack([run.task_returns[-1] for run in runs])  # type: ignore[index]
+    if runs[0].algo in (*LEVEL_ALGOS, *PER_TASK_ALGOS):
+        return np.stack([run.task_returns[-1] for run in runs])  # type: ignore[index]
+    too_short = [f"{run.path} ({len(run.timesteps)})" for run in runs if len(run.timesteps) < last]
+    if too_short:
+        raise PlotError(
+            f"Averaging the last {last} evaluations needs runs with at least that many; these have fewer: "
+            f"{', '.join(too_short)}."
+        )
+    return np.stack([run.task_returns[-last:].mean(axis=0) for run in runs])  # type: ignore[index]
 
 
 def iqm_intervals(
@@ -143,17 +159,20 @@ def final_table(
     reps: int = DEFAULT_BOOTSTRAP_REPS,
     bootstrap_seed: int = 0,
     with_paper: bool = False,
+    last: int = 1,
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
     A cell is the final meta-test return (mean over the test tasks) as mean ± std over seeds, then
     rliable's IQM over seeds x tasks with its 95 % stratified-bootstrap CI. The best mean of each column
     is bold, as in the paper; an algorithm without runs of an env has "n/a". With ``with_paper`` a cell
-    also shows the paper's number (:data:`PAPER_RESULTS`) where it reports one.
+    also shows the paper's number (:data:`PAPER_RESULTS`) where it reports one. With ``last`` > 1 a run's
+    score is its mean over its last ``last`` meta-tests (:func:`final_scores`).
     """
     env_ids = table_envs(logdir, envs)
     columns = {
-        env_id: {algo: final_scores(runs) for algo, runs in load_env_runs(logdir, env_id).items()} for env_id in env_ids
+        env_id: {algo: final_scores(runs, last) for algo, runs in load_env_runs(logdir, env_id).items()}
+        for env_id in env_ids
     }
     cells = {env_id: column_cells(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
     if with_paper:
@@ -166,9 +185,14 @@ def final_table(
     lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
     for algo in rows:
         lines.append(f"| {algo_name(algo)} | {' | '.join(cells[env_id].get(algo, 'n/a') for env_id in env_ids)} |")
+    scored = (
+        "Final meta-test return (mean over the test tasks)"
+        if last == 1
+        else f"Mean of each run's last {last} meta-test returns (SAC-200: its one evaluation; mean over the test tasks)"
+    )
     lines += [
         "",
-        "Final meta-test return (mean over the test tasks) as mean ± std over seeds; IQM: rliable's interquartile "
+        f"{scored} as mean ± std over seeds; IQM: rliable's interquartile "
         f"mean over seeds x tasks with its 95 % stratified-bootstrap confidence interval ({reps} resamples). "
         "Bold: the best mean of a column (full SAC, trained on each task from scratch, and the oracle, told the "
         "task, are not ranked). "
