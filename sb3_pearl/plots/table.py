@@ -96,7 +96,7 @@ def iqm_intervals(
                 warnings.simplefilter("ignore", FutureWarning)
                 points, intervals = library.get_interval_estimates(
                     {key: matrix},
-                    lambda matrix: np.array([metrics.aggregate_iqm(matrix)]),
+                    lambda resampled: np.array([metrics.aggregate_iqm(resampled)]),
                     reps=reps,
                     random_state=np.random.RandomState(seed),
                 )
