@@ -46,8 +46,8 @@ def final_scores(runs: Sequence[Evaluations], last: int = 1) -> np.ndarray:
     """The score matrix ``[seeds, tasks]`` of the final evaluation, as rliable expects it.
 
     With ``last`` > 1 each task's score is its mean over the run's last ``last`` evaluations, which steadies
-    the ranking where the meta-test return jumps between neighbouring evaluations. SAC-200 and full SAC
-    evaluate once per test task, so their one evaluation is used whatever ``last`` is.
+    the ranking where the meta-test return jumps between neighbouring evaluations. SAC-200 evaluates once,
+    after its 200 steps per test task, so its one evaluation is used whatever ``last`` is.
     """
     if last < 1:
         raise PlotError(f"last must be >= 1 evaluations, got {last}.")
@@ -57,7 +57,7 @@ def final_scores(runs: Sequence[Evaluations], last: int = 1) -> np.ndarray:
     n_tasks = {run.path.name: run.task_returns.shape[1] for run in runs}  # type: ignore[union-attr]
     if len(set(n_tasks.values())) != 1:
         raise PlotError(f"The {runs[0].algo} runs evaluated different numbers of tasks: {n_tasks}.")
-    if runs[0].algo in (*LEVEL_ALGOS, *PER_TASK_ALGOS):
+    if runs[0].algo in LEVEL_ALGOS:
         return np.stack([run.task_returns[-1] for run in runs])  # type: ignore[index]
     too_short = [f"{run.path} ({len(run.timesteps)})" for run in runs if len(run.timesteps) < last]
     if too_short:
