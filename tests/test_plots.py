@@ -357,29 +357,71 @@ def test_latents_needs_model_and_config(tmp_path):
 # -- ablation ------------------------------------------------------------------------------------------
 
 
+def write_ablation_run(logdir: Path, number: int, k: int, returns: list[float]) -> Path:
+    """An RBF-PEARL racer run with ``n_rbf = k`` whose meta-test return is ``returns[i]`` at evaluation i."""
+    task_returns = np.repeat(np.array(returns, dtype=float)[:, None], N_TASKS, axis=1)
+    run_dir = write_run(logdir, "rbf_pearl", RACER, number, task_returns, META_STEPS[: len(returns)])
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    # k = 9 is the policy's default, which a run's config does not spell out.
+    config["hyperparams"] = {"policy_kwargs": {} if k == 9 else {"n_rbf": k}}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    return run_dir
+
+
 def test_ablation_groups_final_returns_by_the_hyperparameter(tmp_path):
     finals = {3: [1.0, 3.0], 9: [5.0], 15: [2.0, 2.0, 2.0]}
-    number = 0
-    for k, values in finals.items():
-        for value in values:
-            number += 1
-            run_dir = write_run(tmp_path, "rbf_pearl", RACER, number, np.full((2, N_TASKS), value), META_STEPS[:2])
-            config = yaml.safe_load((run_dir / "config.yml").read_text())
-            # k = 9 is the policy's default, which a run's config does not spell out.
-            config["hyperparams"] = {"policy_kwargs": {} if k == 9 else {"n_rbf": k}}
-            (run_dir / "config.yml").write_text(yaml.safe_dump(config))
-    figure = plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf")
+    runs = [(k, value) for k, values in finals.items() for value in values]
+    for number, (k, value) in enumerate(runs, start=1):
+        write_ablation_run(tmp_path, number, k, [0.0, value])
+    figure = plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", references=())
     line = figure.axes[0].get_lines()[0]
     np.testing.assert_array_equal(line.get_xdata(), [3, 9, 15])
     np.testing.assert_allclose(line.get_ydata(), [2.0, 5.0, 2.0])
     # A second log folder (the main grid's default-k runs) adds its runs to the points.
     write_run(tmp_path / "main", "rbf_pearl", RACER, 1, np.full((2, N_TASKS), 8.0), META_STEPS[:2])
-    line = plots.ablation_figure([tmp_path, tmp_path / "main"], RACER, "policy_kwargs.n_rbf").axes[0].get_lines()[0]
-    np.testing.assert_allclose(line.get_ydata(), [2.0, 6.5, 2.0])
+    figure = plots.ablation_figure([tmp_path, tmp_path / "main"], RACER, "policy_kwargs.n_rbf", references=())
+    np.testing.assert_allclose(figure.axes[0].get_lines()[0].get_ydata(), [2.0, 6.5, 2.0])
     with pytest.raises(PlotError, match="does not set 'kl_lambda'"):
-        plots.ablation_figure(tmp_path, RACER, "kl_lambda")
+        plots.ablation_figure(tmp_path, RACER, "kl_lambda", references=())
     with pytest.raises(PlotError, match="No runs of SocialRL/Racer-v0 for pearl"):
-        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", algo="pearl")
+        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", algo="pearl", references=())
+
+
+def test_ablation_last_averages_each_runs_last_meta_tests(tmp_path):
+    write_ablation_run(tmp_path, 1, 3, [0.0, 2.0, 4.0])
+    write_ablation_run(tmp_path, 2, 3, [0.0, 6.0, 8.0])
+    write_ablation_run(tmp_path, 3, 9, [9.0, 1.0, 3.0])
+    figure = plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", last=2, references=())
+    # k = 3: the runs' last-two means are 3 and 7; k = 9: 2.
+    np.testing.assert_allclose(figure.axes[0].get_lines()[0].get_ydata(), [5.0, 2.0])
+    assert "mean of the last 2" in figure.axes[0].get_ylabel()
+    with pytest.raises(PlotError, match="at least that many"):
+        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", last=4, references=())
+    with pytest.raises(PlotError, match="last must be >= 1"):
+        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", last=0, references=())
+
+
+def test_ablation_draws_the_references_mean_and_std_as_levels(tmp_path):
+    write_ablation_run(tmp_path, 1, 3, [0.0, 2.0])
+    for seed, value in enumerate([10.0, 14.0], start=1):
+        write_run(tmp_path, "oracle_sac", RACER, seed, np.full((2, N_TASKS), value), META_STEPS[:2])
+    write_run(tmp_path, "pearl", RACER, 1, np.full((2, N_TASKS), -1.0), META_STEPS[:2])
+    with pytest.warns(UserWarning, match="for the reference\\(s\\) blind_sac"):
+        figure = plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf")
+    axis = figure.axes[0]
+    levels = {line.get_label(): line.get_ydata()[0] for line in axis.get_lines() if line.get_linestyle() == "--"}
+    assert levels == {"PEARL (n=1)": -1.0, "Oracle SAC (n=2)": 12.0}
+    # The oracle's band spans one standard deviation (2) either side of its mean.
+    assert sorted((patch.get_y(), patch.get_height()) for patch in axis.patches) == [(-1.0, 0.0), (10.0, 4.0)]
+    with pytest.raises(PlotError, match="cannot also be a reference"):
+        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", references=["rbf_pearl"])
+
+
+def test_ablation_cli_rejects_last_below_one(tmp_path, capsys):
+    write_ablation_run(tmp_path, 1, 3, [0.0, 2.0])
+    with pytest.raises(SystemExit):
+        plots.main(["ablation", str(tmp_path), "--env", RACER, "--last", "0", "--references", "-o", "a.png"])
+    assert "--last must be >= 1 meta-tests, got 0." in capsys.readouterr().err
 
 
 # -- compute per cell ----------------------------------------------------------------------------------

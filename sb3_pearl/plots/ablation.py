@@ -6,10 +6,17 @@ The paper's RBF ablation (return against the number of RBF units k) is
 grouped by the key's value in their ``config.yml`` (a run that does not set it has the policy's default
 where one is known, e.g. k = 9); each point is the mean over seeds of the final return, with the seeds'
 standard deviation as error bar.
+
+A run's score is its final meta-test return, or with ``last`` > 1 its mean over its last ``last``
+meta-tests (as ``table --last``), which steadies a ranking where neighbouring evaluations jump. Reference
+algorithms found in the same log folders (by default PEARL, the task-blind and the oracle SAC) are drawn
+as horizontal lines at their mean score, with a band of one standard deviation over their seeds, so that
+each k is read against the method without the RBF layer and against the bounds of the task.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,10 +25,22 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF
-from sb3_pearl.plots.runs import PlotError, algo_name, env_name, load_config, load_env_runs
+from sb3_pearl.plots.runs import (
+    Evaluations,
+    PlotError,
+    algo_colour,
+    algo_name,
+    env_name,
+    load_config,
+    load_env_runs,
+)
+from sb3_pearl.plots.table import final_scores
 
 # Values that a config leaves unset because the class default applies.
 KNOWN_DEFAULTS: Mapping[str, Any] = {"policy_kwargs.n_rbf": DEFAULT_N_RBF}
+# Axis labels of hyperparameters that have a name in the paper; other keys are shown as they are.
+KEY_LABELS: Mapping[str, str] = {"policy_kwargs.n_rbf": "RBF units per latent dimension k (policy_kwargs.n_rbf)"}
+DEFAULT_REFERENCES = ("pearl", "blind_sac", "oracle_sac")
 MISSING = object()
 
 
@@ -35,14 +54,22 @@ def dotted_value(hyperparams: Mapping[str, Any], key: str) -> Any:
     return value
 
 
+def as_folders(logdirs: str | Path | Sequence[str | Path]) -> list[str | Path]:
+    return [logdirs] if isinstance(logdirs, str | Path) else list(logdirs)
+
+
+def run_score(run: Evaluations, last: int) -> float:
+    """The run's meta-test return averaged over its tasks and its last ``last`` evaluations."""
+    return float(final_scores([run], last).mean())
+
+
 def ablation_points(
-    logdirs: str | Path | Sequence[str | Path], env_id: str, key: str, algo: str
+    logdirs: str | Path | Sequence[str | Path], env_id: str, key: str, algo: str, last: int = 1
 ) -> dict[Any, list[float]]:
-    """Final returns of ``algo``'s runs on ``env_id`` in one or several log folders, grouped by the value
-    of ``key``. Each log folder must hold runs of ``algo`` on ``env_id``."""
-    folders = [logdirs] if isinstance(logdirs, str | Path) else list(logdirs)
+    """Scores of ``algo``'s runs on ``env_id`` in one or several log folders, grouped by the value of
+    ``key``. Each log folder must hold runs of ``algo`` on ``env_id``."""
     # load_env_runs raises PlotError, naming what the folder holds, if it has no such runs.
-    runs = [run for logdir in folders for run in load_env_runs(logdir, env_id, [algo])[algo]]
+    runs = [run for logdir in as_folders(logdirs) for run in load_env_runs(logdir, env_id, [algo])[algo]]
     points: dict[Any, list[float]] = {}
     for run in runs:
         value = dotted_value(load_config(run.path).get("hyperparams") or {}, key)
@@ -50,26 +77,62 @@ def ablation_points(
             value = KNOWN_DEFAULTS.get(key, MISSING)
         if value is MISSING:
             raise PlotError(f"{run.path / 'config.yml'} does not set {key!r} and its default is not known here.")
-        points.setdefault(value, []).append(run.final_return)
+        points.setdefault(value, []).append(run_score(run, last))
     return points
 
 
+def reference_scores(
+    logdirs: str | Path | Sequence[str | Path], env_id: str, references: Sequence[str], last: int = 1
+) -> dict[str, list[float]]:
+    """Scores of each reference algorithm's runs on ``env_id`` over the log folders. A reference without
+    runs there is left out with a warning that says so."""
+    scores: dict[str, list[float]] = {}
+    for logdir in as_folders(logdirs):
+        runs = load_env_runs(logdir, env_id)
+        for algo in references:
+            scores.setdefault(algo, []).extend(run_score(run, last) for run in runs.get(algo, []))
+    missing = [algo for algo in references if not scores.get(algo)]
+    if missing:
+        folders = ", ".join(map(str, as_folders(logdirs)))
+        warnings.warn(
+            f"No runs of {env_id} for the reference(s) {', '.join(missing)} in {folders}; they are not drawn.",
+            stacklevel=2,
+        )
+    return {algo: values for algo, values in scores.items() if values}
+
+
 def ablation_figure(
-    logdirs: str | Path | Sequence[str | Path], env_id: str, key: str, algo: str = "rbf_pearl"
+    logdirs: str | Path | Sequence[str | Path],
+    env_id: str,
+    key: str,
+    algo: str = "rbf_pearl",
+    last: int = 1,
+    references: Sequence[str] = DEFAULT_REFERENCES,
 ) -> Figure:
-    """Final meta-test return (mean and std over seeds) against the values of ``key``, over the runs of
-    one or several log folders."""
-    points = ablation_points(logdirs, env_id, key, algo)
+    """Score (mean and std over seeds) against the values of ``key``, over the runs of one or several log
+    folders, with the reference algorithms' levels as horizontal lines."""
+    if last < 1:
+        raise PlotError(f"last must be >= 1 meta-tests, got {last}.")
+    if algo in references:
+        raise PlotError(f"{algo} is the ablated algorithm; it cannot also be a reference line.")
+    points = ablation_points(logdirs, env_id, key, algo, last)
     values = sorted(points)
     means = np.array([np.mean(points[value]) for value in values])
     stds = np.array([np.std(points[value]) for value in values])
-    figure = Figure(figsize=(5.4, 3.8), layout="constrained")
+    figure = Figure(figsize=(5.8, 4.0), layout="constrained")
     axis = figure.add_subplot()
     positions = values if all(isinstance(value, int | float) for value in values) else list(range(len(values)))
-    axis.errorbar(positions, means, yerr=stds, marker="o", capsize=4)
+    axis.errorbar(positions, means, yerr=stds, marker="o", capsize=4, color=algo_colour(algo), label=algo_name(algo))
     for position, value, mean in zip(positions, values, means, strict=True):
         axis.annotate(f"n={len(points[value])}", (position, mean), textcoords="offset points", xytext=(6, 6))
+    for reference, scores in reference_scores(logdirs, env_id, references, last).items():
+        mean, std = float(np.mean(scores)), float(np.std(scores))
+        colour = algo_colour(reference)
+        axis.axhline(mean, linestyle="--", color=colour, label=f"{algo_name(reference)} (n={len(scores)})")
+        axis.axhspan(mean - std, mean + std, color=colour, alpha=0.12, linewidth=0)
     if positions is not values:
         axis.set_xticks(positions, [str(value) for value in values])
-    axis.set(xlabel=key, ylabel="final meta-test return", title=f"{env_name(env_id)}: {algo_name(algo)}")
+    score = "final meta-test return" if last == 1 else f"meta-test return, mean of the last {last}"
+    axis.set(xlabel=KEY_LABELS.get(key, key), ylabel=score, title=f"{env_name(env_id)}: {algo_name(algo)}")
+    axis.legend(fontsize="small")
     return figure

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from sb3_pearl.plots.ablation import ablation_figure
+from sb3_pearl.plots.ablation import DEFAULT_REFERENCES, ablation_figure
 from sb3_pearl.plots.collapse import collapse_figure
 from sb3_pearl.plots.compute import compute_table
 from sb3_pearl.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
@@ -75,6 +75,17 @@ def build_parser() -> argparse.ArgumentParser:
     ablation.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     ablation.add_argument("--key", default="policy_kwargs.n_rbf", help="dotted hyperparameter (default: k)")
     ablation.add_argument("--algo", default="rbf_pearl", help="algorithm folder (default rbf_pearl)")
+    ablation.add_argument(
+        "--last", type=int, default=1, help="score each run by its mean over its last N meta-tests (default 1)"
+    )
+    ablation.add_argument(
+        "--references",
+        nargs="*",
+        default=list(DEFAULT_REFERENCES),
+        metavar="ALGO",
+        help="algorithms drawn as horizontal levels, from the same log folders "
+        f"(default: {' '.join(DEFAULT_REFERENCES)}; none: --references with no value)",
+    )
     trajectories = add("trajectories", "social navigation: adapted episodes for the paper's four reward weightings")
     trajectories.add_argument("run_dir", metavar="RUN_DIR")
     trajectories.add_argument("--seed", type=int, default=0, help="seed of the adaptation and the start state")
@@ -83,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run_command(args: argparse.Namespace) -> Figure | str:
     """The figure or table that the parsed command line asks for."""
+    if getattr(args, "last", 1) < 1:
+        raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
     if args.command == "curves":
         return curves_figure(args.logdir, args.env, args.algos)
     if args.command == "sac":
@@ -90,8 +103,6 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "table":
         if args.reps < 1:
             raise PlotError(f"--reps must be >= 1, got {args.reps}.")
-        if args.last < 1:
-            raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
         return final_table(args.logdir, args.envs, args.reps, with_paper=args.paper, last=args.last)
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)
@@ -102,7 +113,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "frozen":
         return frozen_encoder_figure(args.logdirs, args.env)
     if args.command == "ablation":
-        return ablation_figure(args.logdirs, args.env, args.key, args.algo)
+        return ablation_figure(args.logdirs, args.env, args.key, args.algo, args.last, args.references)
     if args.command == "trajectories":
         return trajectories_figure(args.run_dir, seed=args.seed)
     return rbf_figure(args.run_dir, args.dim, args.tasks, args.seed)
