@@ -441,8 +441,12 @@ def write_config(run_dir: pathlib.Path, config: RunConfig, command: Sequence[str
     content = {**dataclasses.asdict(config), "command": list(command), "versions": package_versions()}
     # The plots read these two under "eval".
     content["eval"] = {"n_explore_steps": config.n_explore_steps, "posterior": config.eval_posterior}
-    with (run_dir / CONFIG_FILE).open("w") as file:
+    # Written beside and renamed into place, so that a parallel sweep run that looks for its cell in this
+    # log folder (find_run) never reads a half-written config.yml.
+    partial = run_dir / f".{CONFIG_FILE}.partial"
+    with partial.open("w") as file:
         yaml.safe_dump(plain(content), file, sort_keys=False)
+    partial.replace(run_dir / CONFIG_FILE)
 
 
 def read_config(run_dir: str | pathlib.Path) -> RunConfig:
@@ -452,6 +456,8 @@ def read_config(run_dir: str | pathlib.Path) -> RunConfig:
         raise ConfigError(f"{run_dir} is not a run folder: it has no {CONFIG_FILE}.")
     with path.open() as file:
         content = yaml.safe_load(file)
+    if not isinstance(content, dict):
+        raise ConfigError(f"{path} does not hold a run configuration (a YAML mapping); it holds {content!r}.")
     fields = {field.name for field in dataclasses.fields(RunConfig)}
     return RunConfig(**{key: value for key, value in content.items() if key in fields})
 

@@ -25,6 +25,7 @@ from sb3_pearl.experiment import (
     run,
     run_or_continue,
     same_config,
+    write_config,
 )
 from sb3_pearl.hyperparams import ConfigError, parse_overrides
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF
@@ -381,6 +382,27 @@ def test_continue_skips_finished_runs_resumes_killed_ones_and_starts_missing_one
     started, action = run_or_continue(other_seed, tmp_path, verbose=0)
     assert (started.name, action) == ("SocialRL-PointRobot-v0_2", "started")
     assert sorted(path.name for path in (tmp_path / "rbf_pearl").iterdir()) == [killed.name, started.name]
+
+
+def test_config_yml_appears_only_when_complete(tmp_path, monkeypatch):
+    # Parallel sweep runs read each other's config.yml (find_run) while one is being written: the file
+    # must appear whole, never empty or half-dumped.
+    config = tiny_config("rbf_pearl")
+    exists_while_dumping = []
+    real_dump = yaml.safe_dump
+
+    def watching_dump(*args, **kwargs):
+        exists_while_dumping.append((tmp_path / "config.yml").exists())
+        return real_dump(*args, **kwargs)
+
+    monkeypatch.setattr(yaml, "safe_dump", watching_dump)
+    write_config(tmp_path, config, ["train.py"])
+    assert exists_while_dumping == [False]
+    assert [path.name for path in tmp_path.iterdir()] == ["config.yml"]
+    assert read_config(tmp_path) == config
+    (tmp_path / "config.yml").write_text("")
+    with pytest.raises(ConfigError, match=r"does not hold a run configuration .* it holds None"):
+        read_config(tmp_path)
 
 
 def test_a_config_from_before_a_new_argument_is_the_same_run():
