@@ -55,6 +55,7 @@ def dotted_value(hyperparams: Mapping[str, Any], key: str) -> Any:
 
 
 def as_folders(logdirs: str | Path | Sequence[str | Path]) -> list[str | Path]:
+    """One log folder or several, as a list."""
     return [logdirs] if isinstance(logdirs, str | Path) else list(logdirs)
 
 
