@@ -112,8 +112,6 @@ def ablation_figure(
 ) -> Figure:
     """Score (mean and std over seeds) against the values of ``key``, over the runs of one or several log
     folders, with the reference algorithms' levels as horizontal lines."""
-    if last < 1:
-        raise PlotError(f"last must be >= 1 meta-tests, got {last}.")
     if algo in references:
         raise PlotError(f"{algo} is the ablated algorithm; it cannot also be a reference line.")
     points = ablation_points(logdirs, env_id, key, algo, last)
