@@ -417,6 +417,24 @@ def test_ablation_draws_the_references_mean_and_std_as_levels(tmp_path):
         plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", references=["rbf_pearl"])
 
 
+def test_ablation_cli_prints_each_seeds_point_and_the_references(tmp_path, capsys):
+    # write_ablation_run's number is also the run's seed.
+    write_ablation_run(tmp_path, 2, 3, [0.0, 3.0])
+    write_ablation_run(tmp_path, 1, 3, [0.0, 1.0])
+    write_ablation_run(tmp_path, 3, 9, [0.0, 5.0])
+    write_run(tmp_path, "pearl", RACER, 4, np.full((2, N_TASKS), -1.0), META_STEPS[:2])
+    output = tmp_path / "ablation.png"
+    plots.main(["ablation", str(tmp_path), "--env", RACER, "--references", "pearl", "-o", str(output)])
+    assert output.is_file()
+    assert capsys.readouterr().out.splitlines() == [
+        "| RBF-PEARL: policy_kwargs.n_rbf | runs | score per seed | mean ± std |",
+        "|---|---|---|---|",
+        "| 3 | 2 | 1: 1.00, 2: 3.00 | 2.0 ± 1.0 |",
+        "| 9 | 1 | 3: 5.00 | 5.0 ± 0.0 |",
+        "| PEARL (reference) | 1 | 4: -1.00 | -1.0 ± 0.0 |",
+    ]
+
+
 def test_ablation_cli_rejects_last_below_one(tmp_path, capsys):
     write_ablation_run(tmp_path, 1, 3, [0.0, 2.0])
     with pytest.raises(SystemExit):

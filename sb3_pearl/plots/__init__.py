@@ -26,7 +26,8 @@ Subcommands (``python -m sb3_pearl.plots SUBCOMMAND --help``):
 - ``frozen``: the encoder analysis: runs trained on another run's frozen encoder (dashed, in the
   source algorithm's colour) next to ordinary runs.
 - ``ablation``: final meta-test return against the values of one hyperparameter (the paper's RBF
-  ablation over k), mean and std over seeds.
+  ablation over k), mean and std over seeds; it also prints the points, seed by seed, in Markdown
+  (:func:`~sb3_pearl.plots.ablation.ablation_table`).
 - ``trajectories``: social navigation: the adapted robot's path (coloured by time step) and the humans'
   paths for the paper's four reward weightings.
 
@@ -44,7 +45,7 @@ Modules: :mod:`~sb3_pearl.plots.runs` (reading run folders, names and colours, :
 and :mod:`~sb3_pearl.plots.cli` (the command line that ``python -m`` runs).
 """
 
-from sb3_pearl.plots.ablation import ablation_figure
+from sb3_pearl.plots.ablation import ablation_figure, ablation_scores, ablation_table
 from sb3_pearl.plots.cli import build_parser, main
 from sb3_pearl.plots.collapse import collapse_figure
 from sb3_pearl.plots.compute import compute_table, run_compute, segment_total
@@ -71,6 +72,8 @@ __all__ = [
     "PlotError",
     "TaskColours",
     "ablation_figure",
+    "ablation_scores",
+    "ablation_table",
     "adapted_latents",
     "algo_name",
     "build_parser",

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from sb3_pearl.plots.ablation import DEFAULT_REFERENCES, ablation_figure
+from sb3_pearl.plots.ablation import DEFAULT_REFERENCES, ablation_scores, ablation_table, draw_ablation
 from sb3_pearl.plots.collapse import collapse_figure
 from sb3_pearl.plots.compute import compute_table
 from sb3_pearl.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
@@ -70,7 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
     frozen = add("frozen", "runs on a frozen encoder (train.py --frozen-encoder) next to ordinary runs")
     frozen.add_argument("logdirs", nargs="+", metavar="LOGDIR", help="log folders of the frozen and ordinary runs")
     frozen.add_argument("--env", required=True, help="env id, e.g. SocialRL/GazeControl-v0")
-    ablation = add("ablation", "final meta-test return against the values of one hyperparameter (RBF units k)")
+    ablation = add(
+        "ablation",
+        "final meta-test return against the values of one hyperparameter (RBF units k); "
+        "prints the points, seed by seed, in Markdown",
+    )
     ablation.add_argument("logdirs", nargs="+", metavar="LOGDIR", help="log folders of the runs (e.g. grid and main)")
     ablation.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     ablation.add_argument("--key", default="policy_kwargs.n_rbf", help="dotted hyperparameter (default: k)")
@@ -93,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_command(args: argparse.Namespace) -> Figure | str:
-    """The figure or table that the parsed command line asks for."""
+    """The figure or table that the parsed command line asks for (``ablation`` also prints its points)."""
     if getattr(args, "last", 1) < 1:
         raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
     if args.command == "curves":
@@ -113,7 +117,9 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if args.command == "frozen":
         return frozen_encoder_figure(args.logdirs, args.env)
     if args.command == "ablation":
-        return ablation_figure(args.logdirs, args.env, args.key, args.algo, args.last, args.references)
+        points, levels = ablation_scores(args.logdirs, args.env, args.key, args.algo, args.last, args.references)
+        print(ablation_table(points, levels, args.key, args.algo))
+        return draw_ablation(points, levels, args.env, args.key, args.algo, args.last)
     if args.command == "trajectories":
         return trajectories_figure(args.run_dir, seed=args.seed)
     return rbf_figure(args.run_dir, args.dim, args.tasks, args.seed)
