@@ -141,7 +141,7 @@ def probe_run(run_dir: pathlib.Path) -> list[dict[str, float]]:
         controllers = (("policy", policy), ("no drive", no_drive), ("static", static))
         episodes = {name: run_episode(env, controller, EVAL_SEED + index) for name, controller in controllers}
         episodes["critic"] = policy.summary()
-        episodes["logged"] = {"return": float(logged[index]), "at": logged_at}
+        episodes["logged"] = {"return": float(logged[index]), "at": logged_at, "model_steps": config.n_timesteps}
         rows.append(
             {
                 "task": index,
@@ -152,11 +152,6 @@ def probe_run(run_dir: pathlib.Path) -> list[dict[str, float]]:
         )
     env.close()
     return rows
-
-
-def config_steps(run_dir: pathlib.Path) -> int:
-    """The run's environment-step budget (``n_timesteps`` of its config), at which ``model.zip`` was saved."""
-    return int(read_config(run_dir).n_timesteps)
 
 
 # The table's columns: header, row key, format, and whether the "mean" row averages it.
@@ -182,7 +177,7 @@ def table(run_dir: pathlib.Path, rows: list[dict[str, float]]) -> str:
     lines = [
         f"### {run_dir}",
         "",
-        f"Final model ({config_steps(run_dir)} steps) replayed; 'logged': the run's last evaluation, at "
+        f"Final model ({rows[0]['logged/model_steps']} steps) replayed; 'logged': the run's last evaluation, at "
         f"{rows[0]['logged/at']} steps.",
         "",
         "| " + " | ".join(header for header, *_ in COLUMNS) + " |",
