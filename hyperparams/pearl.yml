@@ -28,7 +28,8 @@ default:
   n_extra_posterior_steps: 200
   gradient_steps: 500
   eval_freq: 5
-  precision: bf16               # bf16 learns like fp32 here (docs/performance.md) in 0.6-0.8x the step time
+  precision: auto               # bf16 where this CPU has bf16 units and it is faster, else fp32 (docs/performance.md)
+  n_envs: 5                     # the iteration's 5 tasks collect side by side
   paper:
     precision: fp32             # bf16 parity is measured at the cpu scale only
     buffer_size: 100000

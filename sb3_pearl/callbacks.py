@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -11,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.evaluation import evaluate_meta
@@ -255,3 +257,34 @@ class ProcessTimeCallback(BaseCallback):
     def _on_step(self) -> bool:
         self.logger.record("time/cpu_seconds", round(time.process_time() - self.start, 1))
         return True
+
+
+class PhaseClock:
+    """CPU seconds (``time.process_time``) per named phase, logged as ``time/<phase>_s`` and then reset.
+
+    An iterative algorithm wraps each phase of an iteration in ``with clock.phase(name):`` and calls
+    :meth:`record` before the iteration's log row is written, so each row says where that iteration's
+    compute went. Phases are :data:`PHASES`; each is logged, 0 when it did not run.
+    """
+
+    PHASES = ("collect", "train", "eval")
+
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(self.PHASES, 0.0)
+
+    @contextlib.contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        """Count the CPU time of the ``with`` block towards ``name``."""
+        if name not in self.seconds:
+            raise ValueError(f"Unknown phase {name!r}; allowed: {', '.join(self.PHASES)}.")
+        start = time.process_time()
+        try:
+            yield
+        finally:
+            self.seconds[name] += time.process_time() - start
+
+    def record(self, logger: Logger) -> None:
+        """Log every phase's seconds since the last record, then start counting afresh."""
+        for name, seconds in self.seconds.items():
+            logger.record(f"time/{name}_s", round(seconds, 3))
+        self.seconds = dict.fromkeys(self.PHASES, 0.0)

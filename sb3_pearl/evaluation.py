@@ -1,4 +1,6 @@
-"""The paper's meta-test protocol: per task, explore with z from the prior, fix z, run episodes."""
+"""The paper's meta-test protocol: per task, explore with z from the prior, fix z, run episodes.
+
+PEARL's meta-test (:func:`evaluate_meta`) runs a VecEnv's sub-envs side by side, one task each."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
@@ -27,12 +30,16 @@ def evaluate_meta(
     deterministic: bool = True,
     seed: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Meta-test ``model`` on each task: ``adapt`` from ``n_explore_steps`` steps, then evaluate.
+    """Meta-test ``model`` on each task: adapt from ``n_explore_steps`` steps, then evaluate.
 
-    The policy's z is restored afterwards, so evaluation during training leaves no trace.
+    The tasks run side by side, ``num_envs`` at a time: sub-env ``j`` of a wave takes one task, explores
+    it with z from the prior (:meth:`sb3_pearl.PEARL.infer_z`), fixes z to that task's posterior and runs
+    ``n_eval_episodes`` episodes with it, one policy forward per step for the whole wave. With ``seed``,
+    task ``i`` is explored and evaluated with seed ``seed + i`` (its env resets and its own noise
+    generator), so the returns do not depend on how many envs the VecEnv has. The policy's z is untouched.
 
     :param model: a trained PEARL model.
-    :param env: one env (or a VecEnv of one) with the task protocol and the model's spaces.
+    :param env: an env, or a VecEnv of any width, with the task protocol and the model's spaces.
     :param tasks: the tasks to evaluate, e.g. ``model.test_tasks``.
     :param n_explore_steps: exploration steps with z from the prior before z is fixed.
     :param n_eval_episodes: episodes per task with the adapted z.
@@ -41,13 +48,76 @@ def evaluate_meta(
     :param seed: if given, task ``i`` is explored and evaluated with seed ``seed + i``.
     :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
     """
-    saved_z = model.policy.z.clone()
-    try:
-        return adapt_and_evaluate(
-            model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed, posterior=posterior
-        )
-    finally:
-        model.policy.set_z(saved_z)
+    if n_eval_episodes < 1:
+        raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
+    vec_env = as_monitored_vec_env(env)
+    check_task_protocol(vec_env)
+    width = vec_env.num_envs
+    returns = np.zeros((len(tasks), n_eval_episodes))
+    lengths = np.zeros((len(tasks), n_eval_episodes), dtype=np.int64)
+    for first in range(0, len(tasks), width):
+        wave = tasks[first : first + width]
+        for env_index, task in enumerate(wave):
+            vec_env.env_method("set_task", task, indices=[env_index])
+        wave_seed = None if seed is None else seed + first
+        z = model.infer_z(vec_env, n_explore_steps, posterior, wave_seed)
+        wave_returns, wave_lengths = run_episodes(model, vec_env, z, n_eval_episodes, deterministic, wave_seed)
+        returns[first : first + len(wave)] = wave_returns[: len(wave)]
+        lengths[first : first + len(wave)] = wave_lengths[: len(wave)]
+    return returns, lengths
+
+
+def as_monitored_vec_env(env: gym.Env | VecEnv) -> VecEnv:
+    """``env`` itself if it is a VecEnv, else a one-env VecEnv of it under a Monitor (true episode returns)."""
+    if isinstance(env, VecEnv):
+        return env
+    return DummyVecEnv([lambda: env if isinstance(env, Monitor) else Monitor(env)])
+
+
+def run_episodes(
+    model: PEARL,
+    vec_env: VecEnv,
+    z: th.Tensor,
+    n_episodes: int,
+    deterministic: bool,
+    seed: int | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n_episodes`` episodes in every sub-env ``j`` with task variable ``z[j]``, all stepped together.
+
+    With ``seed`` the envs are reset with ``seed + j`` (as ``evaluate_policy`` after ``env.seed``) and a
+    stochastic policy draws sub-env ``j``'s noise from a generator seeded ``seed + j``. A sub-env that has
+    its episodes keeps stepping until all have, as in SB3's ``evaluate_policy``; those steps are not
+    counted. Returns are the Monitor's (``info["episode"]``) where a sub-env has one, else the summed rewards.
+
+    :return: ``(returns, lengths)``, each ``[num_envs, n_episodes]``.
+    """
+    n_envs = vec_env.num_envs
+    returns = np.zeros((n_envs, n_episodes))
+    lengths = np.zeros((n_envs, n_episodes), dtype=np.int64)
+    done_episodes = np.zeros(n_envs, dtype=np.int64)
+    running_returns = np.zeros(n_envs)
+    running_lengths = np.zeros(n_envs, dtype=np.int64)
+    generators = model.env_generators(n_envs, seed)
+    if seed is not None:
+        vec_env.seed(seed)
+    model.policy.set_training_mode(False)
+    obs = vec_env.reset()
+    while (done_episodes < n_episodes).any():
+        with th.no_grad():
+            obs_tensor = model.policy.flatten_obs(th.as_tensor(obs, device=model.device))
+            scaled_action = model.act(obs_tensor, z, deterministic, generators)
+        obs, rewards, dones, infos = vec_env.step(model.policy.unscale_action(scaled_action.cpu().numpy()))
+        running_returns += rewards
+        running_lengths += 1
+        for index in np.flatnonzero(dones):
+            episode = done_episodes[index]
+            if episode < n_episodes:
+                monitor = infos[index].get("episode")
+                returns[index, episode] = monitor["r"] if monitor is not None else running_returns[index]
+                lengths[index, episode] = monitor["l"] if monitor is not None else running_lengths[index]
+                done_episodes[index] += 1
+            running_returns[index], running_lengths[index] = 0.0, 0
+    return returns, lengths
 
 
 def adapt_and_evaluate(
@@ -60,7 +130,8 @@ def adapt_and_evaluate(
     seed: int | None,
     **adapt_kwargs: Any,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The meta-test loop of any model with ``adapt(env, n_steps, seed, **adapt_kwargs)`` (PEARL, MAML-PPO).
+    """The one-task-at-a-time meta-test loop of a model with ``adapt(env, n_steps, seed, **adapt_kwargs)``
+    (MAML-PPO; PEARL's :func:`evaluate_meta` runs the tasks side by side).
 
     Per task: set it, adapt from ``n_explore_steps`` steps, then ``n_eval_episodes`` episodes with SB3's
     ``evaluate_policy`` (task ``i`` explored and evaluated with seed ``seed + i`` if ``seed`` is given).
@@ -68,11 +139,7 @@ def adapt_and_evaluate(
     """
     if n_eval_episodes < 1:
         raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
-    if isinstance(env, VecEnv):
-        vec_env = env
-    else:
-        # Monitor records the true episode returns, as SB3's evaluate_policy expects.
-        vec_env = DummyVecEnv([lambda: env if isinstance(env, Monitor) else Monitor(env)])
+    vec_env = as_monitored_vec_env(env)
     if vec_env.num_envs != 1:
         raise ValueError(f"The meta-test needs a single env, got a VecEnv of {vec_env.num_envs}.")
     check_task_protocol(vec_env)

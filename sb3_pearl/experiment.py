@@ -24,6 +24,8 @@ import yaml
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 import envs  # noqa: F401  (registers SocialRL/*-v0)
 import sb3_pearl
@@ -44,6 +46,7 @@ from sb3_pearl.multitask_sac import (
 )
 from sb3_pearl.pearl import PEARL, ContextPolicy
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
+from sb3_pearl.pearl.precision import cpu_model_name
 from sb3_pearl.rl2 import RL2, GRUActorCriticPolicy
 from sb3_pearl.rl2.training import train_rl2
 from sb3_pearl.run_training import EVALUATIONS_FILE, train_in_run_folder
@@ -89,6 +92,9 @@ class RunConfig:
     :param save_freq: PEARL: iterations between checkpoints (0: none).
     :param hyperparams: the algorithm's constructor arguments, ``policy`` and ``policy_kwargs`` included.
     :param env_kwargs: keyword arguments of ``gym.make``.
+    :param n_envs: PEARL: training envs, i.e. how many of an iteration's tasks collect side by side (one
+        policy forward per step for all of them); 1 for every other algorithm. It changes the random
+        streams, so it is part of what a run is.
     :param n_explore_steps: meta-test exploration steps with z from the prior.
     :param eval_posterior: ``"mean"`` (the paper's) or ``"product"``, see :meth:`sb3_pearl.PEARL.adapt`.
     :param device: torch device.
@@ -104,6 +110,7 @@ class RunConfig:
     save_freq: int
     hyperparams: dict[str, Any]
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    n_envs: int = 1
     n_explore_steps: int = 200
     eval_posterior: str = "mean"
     device: str = "auto"
@@ -112,6 +119,11 @@ class RunConfig:
     def make_env(self) -> gym.Env:
         """A fresh instance of the run's env."""
         return gym.make(self.env_id, **self.env_kwargs)
+
+    def make_vec_env(self, n_envs: int) -> VecEnv:
+        """``n_envs`` fresh instances of the run's env, each under a Monitor, in one DummyVecEnv (unseeded:
+        the algorithm seeds it)."""
+        return make_vec_env(self.env_id, n_envs=n_envs, env_kwargs=self.env_kwargs, vec_env_cls=DummyVecEnv)
 
 
 # -- resolving a configuration --------------------------------------------------------------------------
@@ -238,6 +250,13 @@ def resolve_config(
     default_eval_freq = 1 if algo in ITERATIVE_ALGORITHMS else max(1, int(run_values["n_timesteps"]) // 20)
     run_values.setdefault("eval_freq", default_eval_freq)
     positive_int("eval_freq", run_values["eval_freq"])
+    run_values.setdefault("n_envs", 1)
+    positive_int("n_envs", run_values["n_envs"])
+    if run_values["n_envs"] != 1 and algo not in PEARL_ALGORITHMS:
+        raise ConfigError(
+            f"n_envs (tasks collecting side by side) is a PEARL setting ({', '.join(PEARL_ALGORITHMS)}); "
+            f"{algo} takes n_envs: 1 or no n_envs key."
+        )
     policy_kwargs = run_values.get("policy_kwargs") or {}
     check_policy_kwargs(algo, run_values["policy"], policy_kwargs)
     env_kwargs = run_values.get("env_kwargs") or {}
@@ -261,6 +280,7 @@ def resolve_config(
         save_freq=int(save_freq),
         hyperparams=plain(hyperparams),
         env_kwargs=plain(env_kwargs),
+        n_envs=int(run_values["n_envs"]),
         n_explore_steps=int(n_explore_steps),
         eval_posterior=eval_posterior,
         device=device,
@@ -441,12 +461,31 @@ def write_config(run_dir: pathlib.Path, config: RunConfig, command: Sequence[str
     content = {**dataclasses.asdict(config), "command": list(command), "versions": package_versions()}
     # The plots read these two under "eval".
     content["eval"] = {"n_explore_steps": config.n_explore_steps, "posterior": config.eval_posterior}
-    # Written beside and renamed into place, so that a parallel sweep run that looks for its cell in this
-    # log folder (find_run) never reads a half-written config.yml.
+    write_config_content(run_dir, content)
+
+
+def write_config_content(run_dir: pathlib.Path, content: dict[str, Any]) -> None:
+    """Write ``config.yml`` beside and rename it into place, so that a parallel sweep run that looks for
+    its cell in this log folder (find_run) never reads a half-written one."""
     partial = run_dir / f".{CONFIG_FILE}.partial"
     with partial.open("w") as file:
         yaml.safe_dump(plain(content), file, sort_keys=False)
     partial.replace(run_dir / CONFIG_FILE)
+
+
+def record_resolved(run_dir: pathlib.Path, model: Any) -> None:
+    """Add what the model decided at setup to ``config.yml`` under ``resolved``: PEARL's precision (what
+    ``precision: auto`` became, and why) and the CPU it was decided on. The hyperparameters keep the
+    requested value, so a sweep still finds the cell it asked for."""
+    path = run_dir / CONFIG_FILE
+    with path.open() as file:
+        content = yaml.safe_load(file)
+    content["resolved"] = {
+        "precision": model.precision,
+        "precision_reason": model.precision_reason,
+        "cpu": cpu_model_name() or platform.processor() or platform.machine(),
+    }
+    write_config_content(run_dir, content)
 
 
 def read_config(run_dir: str | pathlib.Path) -> RunConfig:
@@ -512,19 +551,27 @@ def train_iterative(
     """Meta-train a PEARL variant or MAML-PPO (both iterate: collect on a few tasks, then update) with
     meta-tests every ``eval_freq`` iterations and checkpoints every ``save_freq``."""
     algorithm = MAMLPPO if config.algo == "maml_ppo" else PEARL
-    env = config.make_env()
+    env = config.make_vec_env(config.n_envs) if algorithm is PEARL else config.make_env()
 
     def make_model() -> PEARL | MAMLPPO:
         kwargs = constructor_kwargs(config)
         model = algorithm(env=env, seed=config.seed, device=config.device, verbose=verbose, **kwargs)
         if config.frozen_encoder is not None:
             model.load_encoder(config.frozen_encoder)
+        if algorithm is PEARL:
+            record_resolved(run_dir, model)
         return model
 
     evaluation_settings = {"n_explore_steps": config.n_explore_steps, "log_path": str(run_dir), "verbose": verbose}
     if algorithm is PEARL:
+        # All test tasks side by side: the seeded meta-test's returns do not depend on the width.
+        eval_width = max(1, int(config.hyperparams.get("n_test_tasks", 1)))
         evaluation = MetaEvalCallback(
-            config.make_env(), config.eval_freq, posterior=config.eval_posterior, seed=EVAL_SEED, **evaluation_settings
+            config.make_vec_env(eval_width),
+            config.eval_freq,
+            posterior=config.eval_posterior,
+            seed=EVAL_SEED,
+            **evaluation_settings,
         )
     else:
         evaluation = MAMLEvalCallback(config.make_env(), config.eval_freq, seed=EVAL_SEED, **evaluation_settings)

@@ -25,7 +25,7 @@ SCALES = ("cpu", "paper")
 DEFAULT_KEY = "default"
 SCALE_OVERRIDE_KEY = "paper"
 # Keys that train.py consumes itself; everything else goes to the algorithm's constructor.
-RUN_KEYS = ("n_timesteps", "policy", "policy_kwargs", "env_kwargs", "eval_freq")
+RUN_KEYS = ("n_timesteps", "policy", "policy_kwargs", "env_kwargs", "eval_freq", "n_envs")
 
 
 class ConfigError(ValueError):

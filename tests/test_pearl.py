@@ -174,13 +174,6 @@ def test_unknown_posterior_and_latent_transform_are_errors(point_env):
         model.adapt(point_env, posterior="median")
 
 
-def test_multiple_envs_are_an_error():
-    from stable_baselines3.common.env_util import make_vec_env
-
-    with pytest.raises(ValueError, match="multiple envs"):
-        PEARL("ContextPolicy", make_vec_env("SocialRL/PointRobot-v0", n_envs=2), **tiny_pearl_kwargs())
-
-
 # -- precision -------------------------------------------------------------------------------------------
 def test_bf16_training_keeps_fp32_weights_and_optimizer_state(point_env):
     model = PEARL("RBFContextPolicy", point_env, precision="bf16", **tiny_pearl_kwargs())
@@ -210,7 +203,7 @@ def test_bf16_forward_passes_match_fp32_closely(point_env):
 
 
 def test_unknown_precision_is_an_error(point_env):
-    with pytest.raises(ValueError, match="allowed: fp32, bf16"):
+    with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
         PEARL("ContextPolicy", point_env, precision="fp16", **tiny_pearl_kwargs())
 
 

@@ -466,6 +466,27 @@ def test_precision_flag_reaches_pearl(tmp_path):
     assert PEARL.load(run_dir / "model.zip").precision == "bf16"
 
 
+def test_auto_precision_is_recorded_resolved_and_each_iteration_logs_its_time_split(tmp_path):
+    assert train_cli(tmp_path, "rbf_pearl") == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    content = yaml.safe_load((run_dir / "config.yml").read_text())
+    assert content["hyperparams"]["precision"] == "auto", "the request, so that a sweep finds its cell"
+    assert content["resolved"]["precision"] == PEARL.load(run_dir / "model.zip").precision
+    assert content["resolved"]["precision"] in ("fp32", "bf16") and content["resolved"]["precision_reason"]
+    assert content["n_envs"] == 5 and PEARL.load(run_dir / "model.zip").n_envs == 5
+    progress = np.genfromtxt(run_dir / "progress.csv", delimiter=",", names=True, deletechars="")
+    for phase in ("collect", "train", "eval"):
+        assert np.all(progress[f"time/{phase}_s"] >= 0)
+    assert np.all(progress["time/train_s"] > 0)
+
+
+def test_n_envs_is_a_pearl_setting(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--algo", "sac200", "--env", ENV_ID, "-params", "n_envs:2", "-f", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert "n_envs (tasks collecting side by side) is a PEARL setting" in capsys.readouterr().err
+
+
 def test_the_paper_scale_is_selected(tmp_path):
     config = resolve_config("rbf_pearl", "SocialRL/Racer-v0", scale="paper")
     assert config.scale == "paper" and config.hyperparams["policy_kwargs"]["net_arch"] == [300, 300, 300]

@@ -21,14 +21,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.nn import functional as F
 
 from sb3_pearl.buffers import MultiTaskReplayBuffer
-from sb3_pearl.callbacks import iteration_callbacks
+from sb3_pearl.callbacks import PhaseClock, iteration_callbacks
 from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
 from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
+from sb3_pearl.pearl.precision import PRECISIONS, choose_precision
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
 POSTERIOR_ESTIMATES = ("mean", "product")
-PRECISIONS = ("fp32", "bf16")
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -72,10 +72,15 @@ class PEARL(OffPolicyAlgorithm):
     :param target_entropy: target entropy of the learned coefficient (``"auto"``: -dim(A)).
     :param reward_scale: factor on rewards in the critic targets (the context sees raw rewards).
     :param use_next_obs_in_context: include s' in context transitions.
-    :param precision: ``"fp32"`` or ``"bf16"``: the networks' forward passes in the gradient steps run
-        under ``torch.autocast`` with bfloat16 (AVX-512 BF16 or AMX on CPUs, tensor cores on CUDA); weights, optimizer
-        state, log-probabilities, the tanh correction, the KL, losses and targets stay in fp32. Acting
-        (collection, ``adapt``, ``predict``) is always fp32.
+    :param precision: ``"auto"`` (default), ``"fp32"`` or ``"bf16"``. With bf16 the networks' forward passes
+        in the gradient steps run under ``torch.autocast`` with bfloat16 (AVX-512 BF16 or AMX on CPUs,
+        tensor cores on CUDA); weights, optimizer state, log-probabilities, the tanh correction, the KL,
+        losses and targets stay in fp32. Acting (collection, ``adapt``, ``predict``) is always fp32.
+        ``"auto"`` takes bf16 only where it is faster for this model's critic shapes
+        (:mod:`sb3_pearl.pearl.precision`: fp32 on CPUs without bf16 units, where autocast emulates bf16 at
+        about three times the cost); after construction ``precision`` holds the resolved value (saved with
+        the model; pass ``precision="auto"`` to :meth:`load` to decide again on another machine) and
+        ``precision_reason`` says why.
     :param freeze_encoder: if True, the context encoder is not trained (no gradient reaches it): fresh actor
         and critics learn on a fixed task representation, e.g. one copied from another run with
         :meth:`load_encoder` (the paper's encoder analysis). Default False.
@@ -127,7 +132,7 @@ class PEARL(OffPolicyAlgorithm):
         target_entropy: str | float = "auto",
         reward_scale: float = 1.0,
         use_next_obs_in_context: bool = False,
-        precision: str = "fp32",
+        precision: str = "auto",
         freeze_encoder: bool = False,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -189,7 +194,7 @@ class PEARL(OffPolicyAlgorithm):
             tensorboard_log=tensorboard_log,
             verbose=verbose,
             device=device,
-            support_multi_env=False,
+            support_multi_env=True,
             seed=seed,
             sde_support=False,
         )
@@ -214,6 +219,7 @@ class PEARL(OffPolicyAlgorithm):
         self.reward_scale = reward_scale
         self.use_next_obs_in_context = use_next_obs_in_context
         self.precision = precision
+        self.precision_reason = "set explicitly"
         self.freeze_encoder = bool(freeze_encoder)
         self.ent_coef_optimizer: th.optim.Optimizer | None = None
         self.n_iterations = 0
@@ -274,6 +280,7 @@ class PEARL(OffPolicyAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         self._create_aliases()
+        self._resolve_precision()
         if self.freeze_encoder:
             self.encoder.requires_grad_(False)
         self._convert_train_freq()
@@ -292,6 +299,18 @@ class PEARL(OffPolicyAlgorithm):
         else:
             self.ent_coef_tensor = th.tensor(float(self.ent_coef), device=self.device)
 
+    def _resolve_precision(self) -> None:
+        """Replace ``precision="auto"`` with the format it picks for this model's critic shapes (and log it)."""
+        if self.precision != "auto":
+            return
+        critic_input = int(np.prod(self.observation_space.shape)) + int(np.prod(self.action_space.shape))
+        choice = choose_precision(
+            self.device, critic_input, tuple(self.policy.net_arch), self.meta_batch_size * self.batch_size
+        )
+        self.precision, self.precision_reason = choice
+        if self.verbose >= 1:
+            print(f"precision='auto' chose {self.precision}: {self.precision_reason}")
+
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
         self.critic = self.policy.critic
@@ -300,63 +319,76 @@ class PEARL(OffPolicyAlgorithm):
 
     # -- data collection --------------------------------------------------------------------------------
     @th.no_grad()
-    def _draw_z(self, task_index: int, use_posterior: bool) -> th.Tensor:
-        """z for the next collected episode: from the prior, or z ~ q(z | c) with c drawn from the task's
-        encoder buffer (from the prior while that is empty)."""
-        if not use_posterior or self.replay_buffer.encoder_count[task_index] == 0:
-            return th.randn(self.latent_dim, device=self.device)
-        context = self.replay_buffer.sample_context(np.array([task_index]), self.context_batch_size)
-        mean, variance = self.encoder.posterior(context)
-        return (mean + variance.sqrt() * th.randn_like(mean))[0]
+    def _draw_z(self, task_indices: np.ndarray, use_posterior: bool) -> th.Tensor:
+        """z ``[len(task_indices), latent_dim]`` for the next collected episode of each task: from the
+        prior, or z ~ q(z | c) with c drawn from the task's encoder buffer (from the prior while that is
+        empty)."""
+        z = th.randn(len(task_indices), self.latent_dim, device=self.device)
+        if use_posterior:
+            with_context = np.flatnonzero(self.replay_buffer.encoder_count[task_indices] > 0)
+            if with_context.size:
+                context = self.replay_buffer.sample_context(task_indices[with_context], self.context_batch_size)
+                mean, variance = self.encoder.posterior(context)
+                z[th.as_tensor(with_context, device=self.device)] = mean + variance.sqrt() * th.randn_like(mean)
+        return z
 
     def _collect(
-        self, callback: BaseCallback, task_index: int, n_steps: int, use_posterior: bool, to_encoder: bool
+        self, callback: BaseCallback, task_indices: np.ndarray, n_steps: int, use_posterior: bool, to_encoder: bool
     ) -> bool:
-        """Run ``n_steps`` on a training task; returns False if a callback asked to stop."""
+        """Run ``n_steps`` on each of the distinct training tasks ``task_indices`` side by side, task ``j`` in
+        sub-env ``j`` with a z of its own (one policy forward per step for all of them); sub-envs beyond
+        the tasks step too, and their data is dropped. Returns False if a callback asked to stop."""
         assert self.env is not None
-        self.env.env_method("set_task", self.train_tasks[task_index])
+        n_active = len(task_indices)
+        for env_index, task_index in enumerate(task_indices):
+            self.env.env_method("set_task", self.train_tasks[task_index], indices=[env_index])
         obs = self.env.reset()
         self.policy.set_training_mode(False)
-        self.policy.set_z(self._draw_z(task_index, use_posterior))
+        z = th.zeros(self.env.num_envs, self.latent_dim, device=self.device)
+        z[:n_active] = self._draw_z(task_indices, use_posterior)
         for step in range(n_steps):
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.device)
-                scaled_action = self.actor(self.policy.flatten_obs(obs_tensor), self.policy.z).cpu().numpy()
+                scaled_action = self.actor(self.policy.flatten_obs(obs_tensor), z).cpu().numpy()
             new_obs, rewards, dones, infos = self.env.step(self.policy.unscale_action(scaled_action))
-            self.num_timesteps += 1
+            self.num_timesteps += n_active
             callback.update_locals(locals())
             if not callback.on_step():
                 return False
-            self._update_info_buffer(infos, dones)
-            done = bool(dones[0])
-            next_obs = infos[0]["terminal_observation"] if done else new_obs[0]
-            terminated = done and not infos[0].get("TimeLimit.truncated", False)
-            self.replay_buffer.add(
-                task_index,
-                obs[0],
-                next_obs,
-                scaled_action[0],
-                float(rewards[0]),
-                terminated=terminated,
-                episode_end=done or step == n_steps - 1,
-                to_encoder=to_encoder,
-            )
+            self._update_info_buffer(infos[:n_active], dones[:n_active])
+            run_ends = step == n_steps - 1
+            for env_index, task_index in enumerate(task_indices):
+                done = bool(dones[env_index])
+                info = infos[env_index]
+                self.replay_buffer.add(
+                    int(task_index),
+                    obs[env_index],
+                    info["terminal_observation"] if done else new_obs[env_index],
+                    scaled_action[env_index],
+                    float(rewards[env_index]),
+                    terminated=done and not info.get("TimeLimit.truncated", False),
+                    episode_end=done or run_ends,
+                    to_encoder=to_encoder,
+                )
             obs = new_obs
-            if done:
-                self._episode_num += 1
-                self.policy.set_z(self._draw_z(task_index, use_posterior))
+            finished = np.flatnonzero(dones[:n_active])
+            if finished.size:
+                self._episode_num += finished.size
+                z[th.as_tensor(finished, device=self.device)] = self._draw_z(task_indices[finished], use_posterior)
         self._last_obs = obs
         return True
 
-    def _collect_round(self, callback: BaseCallback, task_index: int) -> bool:
-        """One iteration's collection on a task: prior and posterior steps, then RL-only posterior steps."""
-        self.replay_buffer.start_encoder_round(task_index)
+    def _collect_round(self, callback: BaseCallback, task_indices: np.ndarray) -> bool:
+        """One iteration's collection on distinct tasks side by side: prior and posterior steps, then
+        RL-only posterior steps."""
+        for task_index in task_indices:
+            self.replay_buffer.start_encoder_round(int(task_index))
         for n_steps, use_posterior, to_encoder in (
             (self.n_prior_steps, False, True),
             (self.n_posterior_steps, True, True),
             (self.n_extra_posterior_steps, True, False),
         ):
-            if n_steps > 0 and not self._collect(callback, task_index, n_steps, use_posterior, to_encoder):
+            if n_steps > 0 and not self._collect(callback, task_indices, n_steps, use_posterior, to_encoder):
                 return False
         return True
 
@@ -374,7 +406,12 @@ class PEARL(OffPolicyAlgorithm):
 
         Training tasks without data (all of them at first, or after loading a model without its replay
         buffer) first collect ``n_initial_steps`` each; then iterations run until the step budget is
-        reached, each one finished whole. ``log_interval`` counts iterations.
+        reached, each one finished whole. ``log_interval`` counts iterations. With a VecEnv of several
+        envs, up to ``num_envs`` distinct tasks collect side by side (:func:`task_waves`).
+
+        Each iteration logs the CPU seconds of its phases since the previous iteration's row:
+        ``time/collect_s`` (the first row includes the initial collection), ``time/train_s`` (the gradient
+        steps) and ``time/eval_s`` (the iteration callbacks' ``on_iteration_end``: the meta-tests).
         """
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
@@ -389,24 +426,33 @@ class PEARL(OffPolicyAlgorithm):
                 f"n_initial_steps={self.n_initial_steps} on {len(empty_tasks)} tasks), so no gradient step will run.",
                 stacklevel=2,
             )
+        width = self.env.num_envs
+        clock = PhaseClock()
         keep_going = True
-        for task_index in empty_tasks:
-            self.replay_buffer.start_encoder_round(int(task_index))
-            keep_going = self._collect(callback, int(task_index), self.n_initial_steps, False, True)
-            if not keep_going:
-                break
-        while keep_going and self.num_timesteps < total_timesteps:
-            for task_index in np.random.randint(0, self.n_train_tasks, size=self.n_tasks_per_iteration):
-                keep_going = self._collect_round(callback, int(task_index))
+        with clock.phase("collect"):
+            for wave in task_waves(empty_tasks, width):
+                for task_index in wave:
+                    self.replay_buffer.start_encoder_round(int(task_index))
+                keep_going = self._collect(callback, wave, self.n_initial_steps, False, True)
                 if not keep_going:
                     break
+        while keep_going and self.num_timesteps < total_timesteps:
+            with clock.phase("collect"):
+                draws = np.random.randint(0, self.n_train_tasks, size=self.n_tasks_per_iteration)
+                for wave in task_waves(draws, width):
+                    keep_going = self._collect_round(callback, wave)
+                    if not keep_going:
+                        break
             if not keep_going:
                 break
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
-            self.train(self.gradient_steps, self.batch_size)
+            with clock.phase("train"):
+                self.train(self.gradient_steps, self.batch_size)
             self.n_iterations += 1
-            for iteration_callback in iteration_callbacks(callback):
-                keep_going = iteration_callback.on_iteration_end() and keep_going
+            with clock.phase("eval"):
+                for iteration_callback in iteration_callbacks(callback):
+                    keep_going = iteration_callback.on_iteration_end() and keep_going
+            clock.record(self.logger)
             self.logger.record("time/iterations", self.n_iterations, exclude="tensorboard")
             if log_interval > 0 and self.n_iterations % log_interval == 0:
                 self.dump_logs()
@@ -539,43 +585,91 @@ class PEARL(OffPolicyAlgorithm):
         :param env: the env whose current task (``set_task``) is explored; it is reset first.
         :param n_steps: exploration steps.
         :param posterior: ``"mean"`` or ``"product"``.
-        :param seed: if given, seeds the env reset and the exploration noise (without changing the global
-            random state), so that adaptation is reproducible.
+        :param seed: if given, seeds the env reset and the exploration's z and action noise (from a
+            generator of its own: the global random state is untouched), so that adaptation is reproducible.
         :return: the adapted z, shape ``(latent_dim,)``.
+        """
+        vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
+        if vec_env.num_envs != 1:
+            raise ValueError(
+                f"adapt() explores one env, got a VecEnv of {vec_env.num_envs}; "
+                "infer_z() adapts to one task per sub-env."
+            )
+        z = self.infer_z(vec_env, n_steps, posterior, seed)[0]
+        self.policy.set_z(z)
+        return z.cpu().numpy()
+
+    def infer_z(self, env: VecEnv, n_steps: int = 200, posterior: str = "mean", seed: int | None = None) -> th.Tensor:
+        """:meth:`adapt` for every sub-env of ``env`` side by side: ``z [num_envs, latent_dim]``, one per task.
+
+        Every sub-env explores its current task for ``n_steps`` steps (one policy forward per step for all
+        of them) and its transitions give its own posterior. With ``seed``, sub-env ``j`` is reset with
+        ``seed + j`` and draws its exploration noise from a generator seeded ``seed + j``, so each sub-env's
+        result is the one a single-env ``adapt(..., seed=seed + j)`` gives (up to float rounding of the
+        batched forward), whatever the VecEnv's width. The policy's own z is left as it is.
         """
         if posterior not in POSTERIOR_ESTIMATES:
             raise ValueError(f"Unknown posterior {posterior!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
-        vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
-        if vec_env.num_envs != 1:
-            raise ValueError(f"adapt() explores one env, got a VecEnv of {vec_env.num_envs}.")
-        self._check_same_spaces(vec_env)
+        self._check_same_spaces(env)
         self.policy.set_training_mode(False)
-        devices = [self.device] if self.device.type == "cuda" else []
-        with th.random.fork_rng(devices=devices, enabled=seed is not None), th.no_grad():
-            if seed is not None:
-                th.manual_seed(seed)
-                vec_env.seed(seed)
-            obs = vec_env.reset()
-            self.policy.set_z(th.randn(self.latent_dim))
-            context = th.empty((n_steps, self.context_dim), device=self.device)
+        generators = self.env_generators(env.num_envs, seed)
+        if seed is not None:
+            env.seed(seed)
+        with th.no_grad():
+            obs = env.reset()
+            z = self._prior_z(env.num_envs, generators)
+            context = th.empty((env.num_envs, n_steps, self.context_dim), device=self.device)
             for step in range(n_steps):
                 obs_tensor = self.policy.flatten_obs(th.as_tensor(obs, device=self.device))
-                scaled_action = self.actor(obs_tensor, self.policy.z)
-                new_obs, rewards, dones, infos = vec_env.step(self.policy.unscale_action(scaled_action.cpu().numpy()))
-                parts = [obs_tensor[0], scaled_action[0], th.tensor([float(rewards[0])], device=self.device)]
+                scaled_action = self.act(obs_tensor, z, deterministic=False, generators=generators)
+                new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_action.cpu().numpy()))
+                rewards_tensor = th.as_tensor(rewards, dtype=th.float32, device=self.device).unsqueeze(-1)
+                parts = [obs_tensor, scaled_action, rewards_tensor]
+                finished = np.flatnonzero(dones)
                 if self.use_next_obs_in_context:
-                    next_obs = infos[0]["terminal_observation"] if dones[0] else new_obs[0]
+                    next_obs = np.array(new_obs, copy=True)
+                    for index in finished:
+                        next_obs[index] = infos[index]["terminal_observation"]
                     parts.append(self.policy.flatten_obs(th.as_tensor(next_obs, device=self.device)))
-                context[step] = th.cat(parts)
+                context[:, step] = th.cat(parts, dim=-1)
                 obs = new_obs
-                if dones[0]:
-                    self.policy.set_z(th.randn(self.latent_dim))
+                for index in finished:
+                    z[index] = self._prior_z(1, None if generators is None else [generators[index]])[0]
             means, variances = self.encoder.factors(context)
-            z = means.mean(dim=0) if posterior == "mean" else product_of_gaussians(means, variances, dim=0)[0]
-        self.policy.set_z(z)
-        return z.cpu().numpy()
+        if posterior == "mean":
+            return means.mean(dim=1)
+        return product_of_gaussians(means, variances, dim=1)[0]
+
+    @staticmethod
+    def env_generators(n_envs: int, seed: int | None) -> list[th.Generator] | None:
+        """One CPU generator per sub-env, seeded ``seed + j`` (None without a seed: the global stream)."""
+        if seed is None:
+            return None
+        return [th.Generator().manual_seed(seed + index) for index in range(n_envs)]
+
+    def _prior_z(self, n: int, generators: list[th.Generator] | None) -> th.Tensor:
+        """``n`` draws of z from N(0, I): from the global stream, or draw ``j`` from ``generators[j]``."""
+        if generators is None:
+            return th.randn(n, self.latent_dim, device=self.device)
+        return th.stack([th.randn(self.latent_dim, generator=generator) for generator in generators]).to(self.device)
+
+    def act(
+        self,
+        obs: th.Tensor,
+        z: th.Tensor,
+        deterministic: bool,
+        generators: list[th.Generator] | None = None,
+    ) -> th.Tensor:
+        """Scaled actions ``[n_envs, action_dim]`` for flat observations ``[n_envs, obs_dim]``, each sub-env
+        with its own task variable ``z [n_envs, latent_dim]``; the noise of row ``j`` comes from
+        ``generators[j]`` if given."""
+        noise = None
+        if generators is not None and not deterministic:
+            action_dim = int(np.prod(self.action_space.shape))
+            noise = th.stack([th.randn(action_dim, generator=generator) for generator in generators]).to(self.device)
+        return self.actor.action_log_prob(obs, z, deterministic=deterministic, noise=noise)[0]
 
     def _check_same_spaces(self, env: VecEnv) -> None:
         if env.observation_space != self.observation_space or env.action_space != self.action_space:
@@ -628,3 +722,25 @@ class PEARL(OffPolicyAlgorithm):
             )
         buffer.device = self.device
         self.replay_buffer = buffer
+
+
+def task_waves(draws: np.ndarray, width: int) -> list[np.ndarray]:
+    """Split task draws into waves of at most ``width`` distinct tasks that collect side by side.
+
+    A task drawn twice cannot collect in two sub-envs at once (its ring buffer is written in order), so
+    each repeat goes into a later wave than the one before it; otherwise the earliest wave with room takes
+    it. Each task's collection rounds keep their order, and every draw collects exactly once.
+    """
+    if width < 1:
+        raise ValueError(f"width must be >= 1, got {width}.")
+    waves: list[list[int]] = []
+    last_wave: dict[int, int] = {}
+    for task in np.asarray(draws, dtype=np.int64).tolist():
+        index = last_wave.get(task, -1) + 1
+        while index < len(waves) and len(waves[index]) >= width:
+            index += 1
+        if index == len(waves):
+            waves.append([])
+        waves[index].append(task)
+        last_wave[task] = index
+    return [np.array(wave, dtype=np.int64) for wave in waves]

@@ -69,13 +69,20 @@ class TaskConditionedMLP(nn.Module):
         return self.rest(hidden)
 
 
-def squashed_gaussian(mean: th.Tensor, log_std: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
+def squashed_gaussian(
+    mean: th.Tensor, log_std: th.Tensor, deterministic: bool, noise: th.Tensor | None = None
+) -> tuple[th.Tensor, th.Tensor]:
     """Sample tanh(u), u ~ N(mean, std), and its log-density summed over the last (action) axis.
 
+    ``noise`` (standard normal, shaped like ``mean``) replaces the fresh draw, so that a caller can take
+    each env's noise from a generator of its own; ``deterministic`` ignores it.
     The tanh correction uses ``log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2 u))``, which is exact and
     stable for large |u| (no epsilon needed).
     """
-    noise = th.zeros_like(mean) if deterministic else th.randn_like(mean)
+    if deterministic:
+        noise = th.zeros_like(mean)
+    elif noise is None:
+        noise = th.randn_like(mean)
     pre_tanh = mean + log_std.exp() * noise
     gaussian_log_prob = -0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
     correction = 2.0 * (math.log(2.0) - pre_tanh - F.softplus(-2.0 * pre_tanh))
@@ -101,9 +108,12 @@ class ContextActor(nn.Module):
         # The heads may run in bf16 under autocast; the Gaussian maths that follows is done in fp32.
         return self.mu(features).float(), self.log_std(features).float().clamp(LOG_STD_MIN, LOG_STD_MAX)
 
-    def action_log_prob(self, obs: th.Tensor, z: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor]:
-        """Actions in [-1, 1] and their log-probabilities (shape without the action axis)."""
-        return squashed_gaussian(*self.distribution_params(obs, z), deterministic=deterministic)
+    def action_log_prob(
+        self, obs: th.Tensor, z: th.Tensor, deterministic: bool = False, noise: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Actions in [-1, 1] and their log-probabilities (shape without the action axis); ``noise``: see
+        :func:`squashed_gaussian`."""
+        return squashed_gaussian(*self.distribution_params(obs, z), deterministic=deterministic, noise=noise)
 
     def forward(self, obs: th.Tensor, z: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self.action_log_prob(obs, z, deterministic)[0]
