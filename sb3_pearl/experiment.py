@@ -605,7 +605,35 @@ def run(
     write_config(run_dir, config, command)
     if verbose >= 1:
         print(f"Run folder: {run_dir}")
-    return train(config, run_dir, progress=progress, verbose=verbose, callbacks=callbacks)
+    train(config, run_dir, progress=progress, verbose=verbose, callbacks=callbacks)
+    if verbose >= 1:
+        print(final_summary(config, run_dir))
+    return run_dir
+
+
+REFERENCES_FILE = HYPERPARAMS_DIR / "references.yml"
+
+
+def reference_levels(env_id: str) -> dict[str, Any] | None:
+    """The env's task-blind and oracle meta-test returns from ``hyperparams/references.yml`` (or None)."""
+    if not REFERENCES_FILE.is_file():
+        return None
+    with REFERENCES_FILE.open() as file:
+        return (yaml.safe_load(file) or {}).get(env_id)
+
+
+def final_summary(config: RunConfig, run_dir: pathlib.Path) -> str:
+    """One line: the run's last evaluation over its test tasks, next to the env's reference levels."""
+    path = run_dir / EVALUATIONS_FILE
+    if not path.is_file():
+        return f"Finished: {run_dir} (no evaluation was scheduled)."
+    with np.load(path) as data:
+        steps, returns = int(data["timesteps"][-1]), float(data["results"][-1].mean())
+    line = f"Finished: final evaluation at {steps} steps: return {returns:.2f} on the test tasks"
+    levels = reference_levels(config.env_id)
+    if levels is not None:
+        line += f" (task-blind {levels['task_blind']}, oracle {levels['oracle']}: {levels['source']})"
+    return line + "."
 
 
 def resume(

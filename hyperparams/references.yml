@@ -1,0 +1,23 @@
+# Reference levels of the meta-test return on each env's 20 test tasks (task_seed 0), with the meta-test's
+# start states (task i reset with seed i). train.py prints them next to a run's final meta-test, so that
+# a reader sees whether the run adapted. Each entry names the command that measured it.
+SocialRL/PointRobot-v0:
+  task_blind: -15.9   # hand-written policy that drives to the origin, the best without the task
+  oracle: -6.4        # hand-written policy that drives to the goal
+  source: python scripts/reference_policies.py (docs/environments.md)
+SocialRL/Racer-v0:
+  task_blind: 52.0
+  oracle: 68.7
+  source: train.py --algo blind_sac / oracle_sac, 3 seeds each, final meta-test (docs/results.md)
+SocialRL/GazeControl-v0:
+  task_blind: 814
+  oracle: 944
+  source: train.py --algo blind_sac / oracle_sac, 3 seeds each, final meta-test (docs/results.md)
+SocialRL/GazeControlNonLinear-v0:
+  task_blind: -124
+  oracle: -61
+  source: train.py --algo blind_sac / oracle_sac, 1 seed each, final meta-test (docs/results.md)
+SocialRL/SocialNavigation-v0:
+  task_blind: 7.4
+  oracle: 18.6
+  source: train.py --algo blind_sac (1 seed) / oracle_sac (2 seeds), final meta-test (docs/results.md)
