@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch as th
 from torch.distributions import Normal
 
@@ -33,3 +34,15 @@ def test_squashed_gaussian_log_prob_matches_change_of_variables():
     deterministic, _ = squashed_gaussian(mean, log_std, deterministic=True)
     th.testing.assert_close(deterministic, th.tanh(mean))
     assert math.isfinite(squashed_gaussian(th.full((1, 1), 30.0), th.zeros(1, 1), True)[1].item())
+
+
+def test_task_conditioned_mlp_on_input_parts_equals_it_on_their_concatenation():
+    th.manual_seed(3)
+    net = TaskConditionedMLP(input_dim=5, task_dim=2, net_arch=[8], output_dim=1, activation_fn=th.nn.ReLU)
+    obs, actions, z_tilde = th.randn(3, 4, 4), th.randn(3, 4, 1, requires_grad=True), th.randn(3, 1, 2)
+    th.testing.assert_close(net((obs, actions), z_tilde), net(th.cat([obs, actions], dim=-1), z_tilde))
+    # Only the part that needs a gradient gets one: no input gradient is formed for the observations.
+    net((obs, actions), z_tilde).sum().backward()
+    assert actions.grad is not None and obs.grad is None
+    with pytest.raises(ValueError, match=r"\[4\] features, the first layer takes 5"):
+        net((obs,), z_tilde)

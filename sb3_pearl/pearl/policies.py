@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -60,12 +61,26 @@ class TaskConditionedMLP(nn.Module):
             layers.append(nn.Linear(net_arch[-1], output_dim))
         self.rest = nn.Sequential(*layers)
 
-    def forward(self, x: th.Tensor, z_tilde: th.Tensor) -> th.Tensor:
-        """``x [..., input_dim]`` with ``z_tilde [..., task_dim]`` broadcastable to its leading dimensions."""
-        weight = self.first.weight
-        hidden = F.linear(x, weight[:, : self.input_dim], self.first.bias) + F.linear(
-            z_tilde, weight[:, self.input_dim :]
-        )
+    def forward(self, x: th.Tensor | Sequence[th.Tensor], z_tilde: th.Tensor) -> th.Tensor:
+        """``x [..., input_dim]`` with ``z_tilde [..., task_dim]`` broadcastable to its leading dimensions.
+
+        ``x`` may also be given as its parts (e.g. ``(obs, actions)``) whose widths add up to
+        ``input_dim``: each part meets its own columns of the first layer, as if concatenated, so that a
+        backward pass computes no input gradient for a part that needs none (the observation columns in
+        SAC's actor loss, where only the actions carry a gradient), and no concatenated copy is made.
+        """
+        weight, bias = self.first.weight, self.first.bias
+        parts = (x,) if isinstance(x, th.Tensor) else tuple(x)
+        if sum(part.shape[-1] for part in parts) != self.input_dim:
+            widths = [part.shape[-1] for part in parts]
+            raise ValueError(f"The inputs have {widths} features, the first layer takes {self.input_dim} in all.")
+        hidden = F.linear(z_tilde, weight[:, self.input_dim :])
+        column = 0
+        for index, part in enumerate(parts):
+            width = part.shape[-1]
+            # The bias joins the first per-sample matmul (one fused addmm), as in a plain Linear.
+            hidden = F.linear(part, weight[:, column : column + width], bias if index == 0 else None) + hidden
+            column += width
         return self.rest(hidden)
 
 
@@ -140,9 +155,8 @@ class ContextCritic(nn.Module):
         self.optimizer: th.optim.Optimizer
 
     def forward(self, obs: th.Tensor, actions: th.Tensor, z: th.Tensor) -> tuple[th.Tensor, ...]:
-        obs_actions = th.cat([obs, actions], dim=-1)
         return tuple(
-            q_network(obs_actions, transform(z)).float()
+            q_network((obs, actions), transform(z)).float()
             for transform, q_network in zip(self.transforms, self.q_networks, strict=True)
         )
 
