@@ -44,6 +44,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="mean",
         help=f"meta-test z: {', '.join(POSTERIOR_ESTIMATES)} (default mean, the paper's mean of per-transition means)",
     )
+    parser.add_argument(
+        "--eval-also",
+        nargs="+",
+        default=[],
+        metavar="ESTIMATE",
+        help="PEARL: further meta-test z estimates scored on the same exploration (saved as task_returns_<estimate>)",
+    )
     parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
     parser.add_argument("-c", "--conf-file", help="hyperparameter file instead of hyperparams/<algo>.yml")
     parser.add_argument(
@@ -87,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 if getattr(args, name) is not None
             ]
+            if args.eval_also:
+                given.append("eval_also")
             if given or args.hyperparams:
                 raise ConfigError(
                     f"--resume takes every setting from RUN_DIR/config.yml; do not combine it with "
@@ -111,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             save_freq=args.save_freq,
             n_explore_steps=args.n_explore_steps,
             eval_posterior=args.eval_posterior,
+            eval_also=args.eval_also,
             device=args.device,
             frozen_encoder=args.frozen_encoder,
         )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Event
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_pearl.evaluation import evaluate_meta
+from sb3_pearl.evaluation import evaluate_meta, evaluate_meta_estimates
 
 
 class IterationCallback(BaseCallback):
@@ -63,21 +63,41 @@ class EvaluationLog:
     SB3's ``EvalCallback`` keys: ``timesteps`` ``[n_evals]``, ``results`` and ``ep_lengths``
     ``[n_evals, n_tasks * n_eval_episodes]`` (the mean of a row is the return over the tasks), plus
     ``task_returns`` ``[n_evals, n_tasks, n_eval_episodes]`` and ``iterations`` ``[n_evals]`` (PEARL's
-    iteration count; the number of gradient updates for SB3 algorithms).
+    iteration count; the number of gradient updates for SB3 algorithms). A PEARL meta-test that also
+    scores other z estimates adds ``task_returns_<estimate>`` (same shape) for each of them.
     """
+
+    EXTRA_PREFIX = "task_returns_"
 
     def __init__(self) -> None:
         self.timesteps: list[int] = []
         self.iterations: list[int] = []
         self.task_returns: list[np.ndarray] = []
         self.task_lengths: list[np.ndarray] = []
+        self.extra_returns: dict[str, list[np.ndarray]] = {}
 
-    def append(self, timesteps: int, iteration: int, returns: np.ndarray, lengths: np.ndarray) -> None:
-        """Record one evaluation: ``returns`` and ``lengths`` of shape ``[n_tasks, n_eval_episodes]``."""
+    def append(
+        self,
+        timesteps: int,
+        iteration: int,
+        returns: np.ndarray,
+        lengths: np.ndarray,
+        extra_returns: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        """Record one evaluation: ``returns`` and ``lengths`` of shape ``[n_tasks, n_eval_episodes]``, and
+        the returns of other estimates by name (the same names at every evaluation)."""
+        extra_returns = extra_returns or {}
+        if self.timesteps and set(extra_returns) != set(self.extra_returns):
+            raise ValueError(
+                f"Every evaluation must score the same estimates: {sorted(self.extra_returns)} before, "
+                f"now {sorted(extra_returns)}."
+            )
         self.timesteps.append(int(timesteps))
         self.iterations.append(int(iteration))
         self.task_returns.append(np.asarray(returns, dtype=float))
         self.task_lengths.append(np.asarray(lengths, dtype=np.int64))
+        for name, values in extra_returns.items():
+            self.extra_returns.setdefault(name, []).append(np.asarray(values, dtype=float))
 
     def continue_from(self, path: str, max_timesteps: int) -> int:
         """Take over the evaluations of an earlier ``evaluations.npz`` up to ``max_timesteps`` steps.
@@ -97,6 +117,11 @@ class EvaluationLog:
             self.task_lengths = list(
                 data["ep_lengths"][kept].reshape(data["task_returns"][kept].shape).astype(np.int64)
             )
+            self.extra_returns = {
+                key[len(self.EXTRA_PREFIX) :]: list(data[key][kept])
+                for key in data.files
+                if key.startswith(self.EXTRA_PREFIX)
+            }
         return len(self.timesteps)
 
     def save(self, folder: str) -> None:
@@ -111,6 +136,7 @@ class EvaluationLog:
             results=task_returns.reshape(len(task_returns), -1),
             ep_lengths=task_lengths.reshape(len(task_lengths), -1),
             task_returns=task_returns,
+            **{f"{self.EXTRA_PREFIX}{name}": np.stack(values) for name, values in self.extra_returns.items()},
         )
 
 
@@ -126,7 +152,10 @@ class MetaEvalCallback(IterationCallback):
     :param n_eval_episodes: evaluation episodes per task.
     :param tasks: tasks to evaluate (default: the model's ``test_tasks``).
     :param log_path: folder of ``evaluations.npz`` (None: nothing written).
-    :param posterior: ``"mean"`` or ``"product"``, see :meth:`sb3_pearl.PEARL.adapt`.
+    :param posterior: the z estimate of the recorded return (``results``): ``"mean"``, ``"product"``,
+        ``"sample"`` or ``"online"``, see :meth:`sb3_pearl.PEARL.infer_z_estimates`.
+    :param extra_posteriors: further estimates scored at each meta-test on the same exploration and
+        episodes, saved as ``task_returns_<estimate>`` and logged as ``eval/mean_meta_return_<estimate>``.
     :param seed: seed of the evaluation (task ``i`` uses ``seed + i``), so evaluations are comparable.
     :param verbose: 1 prints each evaluation.
     """
@@ -142,10 +171,17 @@ class MetaEvalCallback(IterationCallback):
         posterior: str = "mean",
         seed: int | None = 0,
         verbose: int = 1,
+        extra_posteriors: Sequence[str] = (),
     ):
         super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq must be >= 1 (iterations), got {eval_freq}.")
+        if posterior in extra_posteriors or len(set(extra_posteriors)) != len(extra_posteriors):
+            raise ValueError(
+                f"extra_posteriors {list(extra_posteriors)} must name each estimate once, the posterior "
+                f"{posterior!r} not among them."
+            )
+        self.extra_posteriors = tuple(extra_posteriors)
         self.eval_env = eval_env
         self.eval_freq = eval_freq
         self.n_explore_steps = n_explore_steps
@@ -161,15 +197,34 @@ class MetaEvalCallback(IterationCallback):
         if iteration % self.eval_freq != 0:
             return True
         tasks = self.model.test_tasks if self.tasks is None else self.tasks
-        returns, lengths = self.evaluate_tasks(tasks)
-        self.evaluations.append(self.num_timesteps, iteration, returns, lengths)
+        returns, lengths, extra_returns = self.evaluate_estimates(tasks)
+        self.evaluations.append(self.num_timesteps, iteration, returns, lengths, extra_returns)
         record_evaluation(self, returns, f"Meta-test at {self.num_timesteps} steps", "meta_return")
+        for name, values in extra_returns.items():
+            record_evaluation(self, values, f"  with the {name} estimate", f"meta_return_{name}")
         if self.log_path is not None:
             self.evaluations.save(self.log_path)
         return True
 
+    def evaluate_estimates(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """The meta-test on ``tasks``: ``(returns, lengths)`` of the posterior, each ``[n_tasks,
+        n_eval_episodes]``, and the returns of each extra estimate by name."""
+        if not self.extra_posteriors:
+            return (*self.evaluate_tasks(tasks), {})
+        scored = evaluate_meta_estimates(
+            self.model,
+            self.eval_env,
+            tasks,
+            (self.posterior, *self.extra_posteriors),
+            n_explore_steps=self.n_explore_steps,
+            n_eval_episodes=self.n_eval_episodes,
+            seed=self.seed,
+        )
+        returns, lengths = scored[self.posterior]
+        return returns, lengths, {name: scored[name][0] for name in self.extra_posteriors}
+
     def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
-        """The meta-test on ``tasks``: ``(returns, lengths)``, each ``[n_tasks, n_eval_episodes]``.
+        """The meta-test on ``tasks`` with the posterior: ``(returns, lengths)``, each ``[n_tasks, n_eval_episodes]``.
 
         Other iteration-based meta-learners (MAML-PPO) override this with their own adaptation."""
         return evaluate_meta(

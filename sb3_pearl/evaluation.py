@@ -43,28 +43,54 @@ def evaluate_meta(
     :param tasks: the tasks to evaluate, e.g. ``model.test_tasks``.
     :param n_explore_steps: exploration steps with z from the prior before z is fixed.
     :param n_eval_episodes: episodes per task with the adapted z.
-    :param posterior: ``"mean"`` (the paper's mean of per-transition means) or ``"product"``.
+    :param posterior: ``"mean"`` (the paper's mean of per-transition means), ``"product"``, ``"sample"`` or
+        ``"online"`` (:meth:`sb3_pearl.PEARL.infer_z_estimates`).
     :param deterministic: act with the policy's mean during the evaluation episodes.
     :param seed: if given, task ``i`` is explored and evaluated with seed ``seed + i``.
     :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
+    """
+    by_estimate = evaluate_meta_estimates(
+        model, env, tasks, (posterior,), n_explore_steps, n_eval_episodes, deterministic, seed
+    )
+    return by_estimate[posterior]
+
+
+def evaluate_meta_estimates(
+    model: PEARL,
+    env: gym.Env | VecEnv,
+    tasks: Sequence[Any],
+    estimates: Sequence[str],
+    n_explore_steps: int = 200,
+    n_eval_episodes: int = 1,
+    deterministic: bool = True,
+    seed: int | None = None,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """:func:`evaluate_meta` with several meta-test z estimates, ``{estimate: (returns, lengths)}``.
+
+    The estimates that read z from the same prior-z exploration share it
+    (:meth:`sb3_pearl.PEARL.infer_z_estimates`); each estimate's evaluation episodes start from the same
+    seeded states, so the estimates are compared on the same exploration data and the same episodes.
     """
     if n_eval_episodes < 1:
         raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
     vec_env = as_monitored_vec_env(env)
     check_task_protocol(vec_env)
     width = vec_env.num_envs
-    returns = np.zeros((len(tasks), n_eval_episodes))
-    lengths = np.zeros((len(tasks), n_eval_episodes), dtype=np.int64)
+    results = {
+        estimate: (np.zeros((len(tasks), n_eval_episodes)), np.zeros((len(tasks), n_eval_episodes), dtype=np.int64))
+        for estimate in estimates
+    }
     for first in range(0, len(tasks), width):
         wave = tasks[first : first + width]
         for env_index, task in enumerate(wave):
             vec_env.env_method("set_task", task, indices=[env_index])
         wave_seed = None if seed is None else seed + first
-        z = model.infer_z(vec_env, n_explore_steps, posterior, wave_seed)
-        wave_returns, wave_lengths = run_episodes(model, vec_env, z, n_eval_episodes, deterministic, wave_seed)
-        returns[first : first + len(wave)] = wave_returns[: len(wave)]
-        lengths[first : first + len(wave)] = wave_lengths[: len(wave)]
-    return returns, lengths
+        for estimate, z in model.infer_z_estimates(vec_env, n_explore_steps, estimates, wave_seed).items():
+            wave_returns, wave_lengths = run_episodes(model, vec_env, z, n_eval_episodes, deterministic, wave_seed)
+            returns, lengths = results[estimate]
+            returns[first : first + len(wave)] = wave_returns[: len(wave)]
+            lengths[first : first + len(wave)] = wave_lengths[: len(wave)]
+    return results
 
 
 def as_monitored_vec_env(env: gym.Env | VecEnv) -> VecEnv:

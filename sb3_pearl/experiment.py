@@ -96,7 +96,10 @@ class RunConfig:
         policy forward per step for all of them); 1 for every other algorithm. It changes the random
         streams, so it is part of what a run is.
     :param n_explore_steps: meta-test exploration steps with z from the prior.
-    :param eval_posterior: ``"mean"`` (the paper's) or ``"product"``, see :meth:`sb3_pearl.PEARL.adapt`.
+    :param eval_posterior: the meta-test's z estimate: ``"mean"`` (the paper's), ``"product"``, ``"sample"`` or
+        ``"online"``, see :meth:`sb3_pearl.PEARL.infer_z_estimates`.
+    :param eval_also: PEARL: further z estimates each meta-test also scores, on the same exploration and
+        episodes (``evaluations.npz`` key ``task_returns_<estimate>``).
     :param device: torch device.
     :param frozen_encoder: PEARL: the run folder whose encoder this run copies and keeps frozen, or None.
     """
@@ -113,6 +116,7 @@ class RunConfig:
     n_envs: int = 1
     n_explore_steps: int = 200
     eval_posterior: str = "mean"
+    eval_also: list[str] = dataclasses.field(default_factory=list)
     device: str = "auto"
     frozen_encoder: str | None = None
 
@@ -219,6 +223,7 @@ def resolve_config(
     eval_posterior: str = "mean",
     device: str = "auto",
     frozen_encoder: str | pathlib.Path | None = None,
+    eval_also: Sequence[str] = (),
 ) -> RunConfig:
     """A run's configuration from ``hyperparams/<algo>.yml`` (or ``conf_file``), the scale and overrides.
 
@@ -227,8 +232,15 @@ def resolve_config(
     """
     check_algo(algo)
     check_env_id(env_id)
-    if eval_posterior not in POSTERIOR_ESTIMATES:
-        raise ConfigError(f"Unknown posterior {eval_posterior!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+    for estimate in (eval_posterior, *eval_also):
+        if estimate not in POSTERIOR_ESTIMATES:
+            raise ConfigError(f"Unknown posterior {estimate!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+    if eval_also and algo not in PEARL_ALGORITHMS:
+        raise ConfigError(f"--eval-also scores further z estimates of PEARL's meta-test; {algo} has none.")
+    if eval_posterior in eval_also or len(set(eval_also)) != len(eval_also):
+        raise ConfigError(
+            f"--eval-also {' '.join(eval_also)}: name each estimate once, not the --eval-posterior {eval_posterior}."
+        )
     default_path = HYPERPARAMS_DIR / f"{HYPERPARAMS_FILES.get(algo, algo)}.yml"
     path = pathlib.Path(conf_file) if conf_file is not None else default_path
     hyperparams = resolve_entry(read_hyperparams_file(path), env_id, scale, source=str(path))
@@ -283,6 +295,7 @@ def resolve_config(
         n_envs=int(run_values["n_envs"]),
         n_explore_steps=int(n_explore_steps),
         eval_posterior=eval_posterior,
+        eval_also=list(eval_also),
         device=device,
         frozen_encoder=frozen_encoder,
     )
@@ -460,7 +473,11 @@ def write_config(run_dir: pathlib.Path, config: RunConfig, command: Sequence[str
     """``config.yml``: the resolved configuration, the command line and the package versions."""
     content = {**dataclasses.asdict(config), "command": list(command), "versions": package_versions()}
     # The plots read these two under "eval".
-    content["eval"] = {"n_explore_steps": config.n_explore_steps, "posterior": config.eval_posterior}
+    content["eval"] = {
+        "n_explore_steps": config.n_explore_steps,
+        "posterior": config.eval_posterior,
+        "also": list(config.eval_also),
+    }
     write_config_content(run_dir, content)
 
 
@@ -570,6 +587,7 @@ def train_iterative(
             config.make_vec_env(eval_width),
             config.eval_freq,
             posterior=config.eval_posterior,
+            extra_posteriors=config.eval_also,
             seed=EVAL_SEED,
             **evaluation_settings,
         )

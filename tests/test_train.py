@@ -550,3 +550,26 @@ def test_sac_baselines_meet_pearls_meta_test_tasks():
     np.testing.assert_array_equal(np.stack(tasks), np.stack(pearl.test_tasks))
     first = meta_test_tasks(lambda: gym.make(ENV_ID), {"n_test_tasks": 3, "task_seed": 7, "first_test_tasks": 2})
     np.testing.assert_array_equal(np.stack(first), np.stack(pearl.test_tasks[:2]))
+
+
+def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, capsys):
+    from sb3_pearl.plots.cli import main as plots_main
+
+    assert train_cli(tmp_path, "rbf_pearl", "--eval-also", "product", "online") == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    assert read_config(run_dir).eval_also == ["product", "online"]
+    with np.load(run_dir / "evaluations.npz") as data:
+        assert data["task_returns_online"].shape == data["task_returns"].shape
+        product_final = data["task_returns_product"][-1].mean()
+    capsys.readouterr()
+    plots_main(["table", str(tmp_path), "--posterior", "product"])
+    assert f"{product_final:.1f}" in capsys.readouterr().out
+    for argv, message in (
+        (["--algo", "sac200", "--env", ENV_ID, "--eval-also", "product"], "scores further z estimates of PEARL"),
+        (["--algo", "rbf_pearl", "--env", ENV_ID, "--eval-also", "mean"], "name each estimate once"),
+        (["--resume", str(run_dir), "--eval-also", "product"], "do not combine it with --eval-also"),
+    ):
+        with pytest.raises(SystemExit) as exit_info:
+            train.main([*argv, "-f", str(tmp_path / "bad"), "-v", "0"])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import pathlib
 import warnings
+from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -28,7 +29,7 @@ from sb3_pearl.pearl.precision import PRECISIONS, choose_precision
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
-POSTERIOR_ESTIMATES = ("mean", "product")
+POSTERIOR_ESTIMATES = ("mean", "product", "sample", "online")
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -579,12 +580,14 @@ class PEARL(OffPolicyAlgorithm):
 
         The policy explores for ``n_steps`` steps (z redrawn from N(0, I) at every episode start), the
         encoder maps those transitions to per-transition Gaussian factors, and z is set to their mean
-        (``posterior="mean"``, the paper's protocol) or to the product-of-Gaussians posterior mean
-        (``"product"``, PEARL's). Afterwards :meth:`predict` acts with that z.
+        (``posterior="mean"``, the paper's protocol), to the product-of-Gaussians posterior mean
+        (``"product"``, PEARL's), to a draw from that posterior (``"sample"``), or to a draw after an
+        exploration whose z follows the posterior episode by episode (``"online"``, the original PEARL
+        code's evaluation; see :meth:`infer_z_estimates`). Afterwards :meth:`predict` acts with that z.
 
         :param env: the env whose current task (``set_task``) is explored; it is reset first.
         :param n_steps: exploration steps.
-        :param posterior: ``"mean"`` or ``"product"``.
+        :param posterior: one of :data:`POSTERIOR_ESTIMATES`.
         :param seed: if given, seeds the env reset and the exploration's z and action noise (from a
             generator of its own: the global random state is untouched), so that adaptation is reproducible.
         :return: the adapted z, shape ``(latent_dim,)``.
@@ -608,39 +611,87 @@ class PEARL(OffPolicyAlgorithm):
         result is the one a single-env ``adapt(..., seed=seed + j)`` gives (up to float rounding of the
         batched forward), whatever the VecEnv's width. The policy's own z is left as it is.
         """
-        if posterior not in POSTERIOR_ESTIMATES:
-            raise ValueError(f"Unknown posterior {posterior!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+        return self.infer_z_estimates(env, n_steps, (posterior,), seed)[posterior]
+
+    def infer_z_estimates(
+        self, env: VecEnv, n_steps: int, estimates: Sequence[str], seed: int | None = None
+    ) -> dict[str, th.Tensor]:
+        """:meth:`infer_z` for several estimates at once, ``{estimate: z [num_envs, latent_dim]}``.
+
+        The estimates (:data:`POSTERIOR_ESTIMATES`) of one exploration with z from the prior:
+
+        - ``"mean"``: the mean of the per-transition factor means (the paper's formula);
+        - ``"product"``: the mean of the product-of-Gaussians posterior q(z | c) (PEARL's);
+        - ``"sample"``: one draw from that posterior.
+
+        ``"online"`` explores on its own, as the original PEARL code's evaluation does: z starts from the
+        prior and is redrawn from the posterior of everything explored so far at the end of each
+        exploration episode; z is then a draw from the final posterior. ``mean``, ``product`` and
+        ``sample`` share one exploration, so they differ only in how z is read from the same context.
+        """
+        unknown = [estimate for estimate in estimates if estimate not in POSTERIOR_ESTIMATES]
+        if unknown or not estimates:
+            raise ValueError(f"Unknown posterior {unknown or estimates!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
         self._check_same_spaces(env)
         self.policy.set_training_mode(False)
-        generators = self.env_generators(env.num_envs, seed)
+        found: dict[str, th.Tensor] = {}
+        with th.no_grad():
+            shared = [estimate for estimate in estimates if estimate != "online"]
+            if shared:
+                generators = self.env_generators(env.num_envs, seed)
+                means, variances = self.encoder.factors(self._explore(env, n_steps, seed, generators, online=False))
+                for estimate in shared:
+                    if estimate == "mean":
+                        found[estimate] = means.mean(dim=1)
+                    else:
+                        mean, variance = product_of_gaussians(means, variances, dim=1)
+                        found[estimate] = mean if estimate == "product" else self._sample(mean, variance, generators)
+            if "online" in estimates:
+                generators = self.env_generators(env.num_envs, seed)
+                context = self._explore(env, n_steps, seed, generators, online=True)
+                found["online"] = self._sample(*self.encoder.posterior(context), generators)
+        return {estimate: found[estimate] for estimate in estimates}
+
+    def _explore(
+        self, env: VecEnv, n_steps: int, seed: int | None, generators: list[th.Generator] | None, online: bool
+    ) -> th.Tensor:
+        """``n_steps`` of exploration in every sub-env at once: the context ``[num_envs, n_steps, context_dim]``.
+
+        z starts from the prior in each sub-env and, at the end of each of its episodes, is drawn again from
+        the prior, or (``online``) from the posterior of the sub-env's context so far."""
         if seed is not None:
             env.seed(seed)
-        with th.no_grad():
-            obs = env.reset()
-            z = self._prior_z(env.num_envs, generators)
-            context = th.empty((env.num_envs, n_steps, self.context_dim), device=self.device)
-            for step in range(n_steps):
-                obs_tensor = self.policy.flatten_obs(th.as_tensor(obs, device=self.device))
-                scaled_action = self.act(obs_tensor, z, deterministic=False, generators=generators)
-                new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_action.cpu().numpy()))
-                rewards_tensor = th.as_tensor(rewards, dtype=th.float32, device=self.device).unsqueeze(-1)
-                parts = [obs_tensor, scaled_action, rewards_tensor]
-                finished = np.flatnonzero(dones)
-                if self.use_next_obs_in_context:
-                    next_obs = np.array(new_obs, copy=True)
-                    for index in finished:
-                        next_obs[index] = infos[index]["terminal_observation"]
-                    parts.append(self.policy.flatten_obs(th.as_tensor(next_obs, device=self.device)))
-                context[:, step] = th.cat(parts, dim=-1)
-                obs = new_obs
+        obs = env.reset()
+        z = self._prior_z(env.num_envs, generators)
+        context = th.empty((env.num_envs, n_steps, self.context_dim), device=self.device)
+        for step in range(n_steps):
+            obs_tensor = self.policy.flatten_obs(th.as_tensor(obs, device=self.device))
+            scaled_action = self.act(obs_tensor, z, deterministic=False, generators=generators)
+            new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_action.cpu().numpy()))
+            rewards_tensor = th.as_tensor(rewards, dtype=th.float32, device=self.device).unsqueeze(-1)
+            parts = [obs_tensor, scaled_action, rewards_tensor]
+            finished = np.flatnonzero(dones)
+            if self.use_next_obs_in_context:
+                next_obs = np.array(new_obs, copy=True)
                 for index in finished:
-                    z[index] = self._prior_z(1, None if generators is None else [generators[index]])[0]
-            means, variances = self.encoder.factors(context)
-        if posterior == "mean":
-            return means.mean(dim=1)
-        return product_of_gaussians(means, variances, dim=1)[0]
+                    next_obs[index] = infos[index]["terminal_observation"]
+                parts.append(self.policy.flatten_obs(th.as_tensor(next_obs, device=self.device)))
+            context[:, step] = th.cat(parts, dim=-1)
+            obs = new_obs
+            for index in finished:
+                own = None if generators is None else [generators[index]]
+                if online:
+                    mean, variance = self.encoder.posterior(context[index, : step + 1])
+                    z[index] = self._sample(mean.unsqueeze(0), variance.unsqueeze(0), own)[0]
+                else:
+                    z[index] = self._prior_z(1, own)[0]
+        return context
+
+    def _sample(self, mean: th.Tensor, variance: th.Tensor, generators: list[th.Generator] | None) -> th.Tensor:
+        """Draws ``mean + sqrt(variance) * noise`` per row, the noise of row ``j`` from ``generators[j]``."""
+        return mean + variance.sqrt() * self._prior_z(len(mean), generators)
 
     @staticmethod
     def env_generators(n_envs: int, seed: int | None) -> list[th.Generator] | None:

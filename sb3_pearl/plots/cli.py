@@ -18,6 +18,11 @@ from sb3_pearl.plots.runs import PlotError
 from sb3_pearl.plots.table import DEFAULT_BOOTSTRAP_REPS, final_table
 from sb3_pearl.plots.trajectories import trajectories_figure
 
+POSTERIOR_HELP = (
+    "PEARL runs: the meta-test z estimate to score (default: each run's own; others if train.py --eval-also "
+    "scored them)"
+)
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m sb3_pearl.plots`` command line, one subcommand per figure or table."""
@@ -38,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     curves.add_argument("logdir")
     curves.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     curves.add_argument("--algos", nargs="+", help="algorithm folders to draw (default: all but sac)")
+    curves.add_argument("--posterior", help=POSTERIOR_HELP)
     sac = add("sac", "per-task SAC learning curve vs the PEARL variants' final returns")
     sac.add_argument("logdir")
     sac.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
@@ -52,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="score a run by its mean over its last N meta-tests (default 1: the final one)",
     )
+    table.add_argument("--posterior", help=POSTERIOR_HELP)
     compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
     compute.add_argument("logdir")
     compute.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
@@ -101,13 +108,15 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if getattr(args, "last", 1) < 1:
         raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
     if args.command == "curves":
-        return curves_figure(args.logdir, args.env, args.algos)
+        return curves_figure(args.logdir, args.env, args.algos, args.posterior)
     if args.command == "sac":
         return sac_figure(args.logdir, args.env)
     if args.command == "table":
         if args.reps < 1:
             raise PlotError(f"--reps must be >= 1, got {args.reps}.")
-        return final_table(args.logdir, args.envs, args.reps, with_paper=args.paper, last=args.last)
+        return final_table(
+            args.logdir, args.envs, args.reps, with_paper=args.paper, last=args.last, posterior=args.posterior
+        )
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)
     if args.command == "collapse":

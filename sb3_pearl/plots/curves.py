@@ -70,13 +70,15 @@ def draw_level(axis: Axes, algo: str, label: str, runs: Sequence[Evaluations]) -
     axis.axhspan(mean - std, mean + std, color=colour, alpha=0.1, linewidth=0)
 
 
-def curves_figure(logdir: str | Path, env_id: str, algos: Sequence[str] | None = None) -> Figure:
+def curves_figure(
+    logdir: str | Path, env_id: str, algos: Sequence[str] | None = None, posterior: str | None = None
+) -> Figure:
     """Meta-test return vs meta-training environment steps, one line per algorithm, SAC-200 as a level.
 
     The paper's main result figure: each line is the mean over seeds (band: std) of the mean return over
     the meta-test tasks. ``sac`` (per-task SAC, another x axis) is left out; see :func:`sac_figure`.
     """
-    runs = load_env_runs(logdir, env_id, algos)
+    runs = load_env_runs(logdir, env_id, algos, posterior)
     runs = {algo: algo_runs for algo, algo_runs in runs.items() if algo not in PER_TASK_ALGOS}
     if not runs:
         raise PlotError(f"{logdir} has only per-task SAC runs of {env_id}; use the 'sac' subcommand for them.")

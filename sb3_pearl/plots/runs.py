@@ -53,6 +53,7 @@ ENV_NAMES = {
     "SocialRL/PointRobot-v0": "Point robot",
 }
 DEFAULT_EXPLORE_STEPS = 200  # the paper's adaptation budget, if a run's config does not say
+DEFAULT_POSTERIOR = "mean"  # the meta-test z estimate of runs whose config does not say
 RUN_FOLDER = re.compile(r"^(?P<slug>.+)_(?P<index>\d+)$")
 
 
@@ -155,8 +156,13 @@ def explore_steps(run_dir: Path) -> int:
     return int((load_config(run_dir).get("eval") or {}).get("n_explore_steps", DEFAULT_EXPLORE_STEPS))
 
 
-def load_evaluations(run_dir: Path, algo: str) -> Evaluations:
-    """Read a run's ``evaluations.npz``, checking the keys and shapes that the plots rely on."""
+def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None) -> Evaluations:
+    """Read a run's ``evaluations.npz``, checking the keys and shapes that the plots rely on.
+
+    :param posterior: for a PEARL run, the meta-test z estimate to read: the run's own (config
+        ``eval.posterior``) or one it also scored (``task_returns_<estimate>``, train.py ``--eval-also``);
+        None reads the run's own. Other algorithms have one score and ignore it.
+    """
     path = require_file(run_dir / "evaluations.npz", "the run has no evaluations (still running, or not a run?)")
     with np.load(path) as data:
         missing = {"timesteps", "results"} - set(data.files)
@@ -165,6 +171,11 @@ def load_evaluations(run_dir: Path, algo: str) -> Evaluations:
         timesteps = np.asarray(data["timesteps"]).reshape(-1)
         results = np.asarray(data["results"], dtype=np.float64)
         task_returns = np.asarray(data["task_returns"], dtype=np.float64) if "task_returns" in data.files else None
+        if posterior is not None and algo in PEARL_ALGOS:
+            key = estimate_key(run_dir, posterior, data.files)
+            if key != "task_returns":
+                task_returns = np.asarray(data[key], dtype=np.float64)
+                results = task_returns.reshape(len(task_returns), -1)
     if results.ndim != 2 or len(results) != len(timesteps) or len(timesteps) == 0:
         raise PlotError(
             f"{path}: 'results' must have shape [evaluations, tasks * episodes] with one row per timestep "
@@ -179,6 +190,22 @@ def load_evaluations(run_dir: Path, algo: str) -> Evaluations:
             )
         task_returns = task_returns.mean(axis=2)
     return Evaluations(run_dir, algo, timesteps, results.mean(axis=1), task_returns)
+
+
+def estimate_key(run_dir: Path, posterior: str, files: Sequence[str]) -> str:
+    """The ``evaluations.npz`` key of a PEARL run's returns with the z estimate ``posterior``."""
+    if f"task_returns_{posterior}" in files:
+        return f"task_returns_{posterior}"
+    own = DEFAULT_POSTERIOR
+    if (run_dir / "config.yml").is_file():
+        own = (load_config(run_dir).get("eval") or {}).get("posterior", DEFAULT_POSTERIOR)
+    if own == posterior:
+        return "task_returns"
+    scored = [own, *(key.removeprefix("task_returns_") for key in files if key.startswith("task_returns_"))]
+    raise PlotError(
+        f"{run_dir} has no meta-test with the {posterior!r} z estimate; it scored {', '.join(scored)} "
+        "(train.py --eval-posterior and --eval-also choose them)."
+    )
 
 
 def run_folders(logdir: str | Path) -> dict[tuple[str, str], list[Path]]:
@@ -222,12 +249,16 @@ def describe_available(logdir: str | Path) -> str:
     return f"{logdir} has runs of: {listed}."
 
 
-def load_env_runs(logdir: str | Path, env_id: str, algos: Sequence[str] | None = None) -> dict[str, list[Evaluations]]:
+def load_env_runs(
+    logdir: str | Path, env_id: str, algos: Sequence[str] | None = None, posterior: str | None = None
+) -> dict[str, list[Evaluations]]:
     """Every run of ``env_id`` in ``logdir`` by algorithm folder, in the paper's order.
 
     Run folders without ``evaluations.npz`` (a run that has not evaluated yet) are skipped with a warning.
 
     :param algos: algorithm folders to keep (None: all); each must have runs of the env.
+    :param posterior: the PEARL runs' meta-test z estimate to read (None: each run's own), see
+        :func:`load_evaluations`.
     """
     slug = env_slug(env_id)
     folders = {algo: paths for (algo, run_slug), paths in run_folders(logdir).items() if run_slug == slug}
@@ -245,7 +276,7 @@ def load_env_runs(logdir: str | Path, env_id: str, algos: Sequence[str] | None =
     for algo in sort_algos(list(folders)):
         for run_dir in folders[algo]:
             if (run_dir / "evaluations.npz").is_file():
-                runs.setdefault(algo, []).append(load_evaluations(run_dir, algo))
+                runs.setdefault(algo, []).append(load_evaluations(run_dir, algo, posterior))
             else:
                 warnings.warn(f"Skipping {run_dir}: no evaluations.npz yet.", stacklevel=2)
     if not runs:

@@ -160,6 +160,7 @@ def final_table(
     bootstrap_seed: int = 0,
     with_paper: bool = False,
     last: int = 1,
+    posterior: str | None = None,
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
@@ -167,11 +168,15 @@ def final_table(
     rliable's IQM over seeds x tasks with its 95 % stratified-bootstrap CI. The best mean of each column
     is bold, as in the paper; an algorithm without runs of an env has "n/a". With ``with_paper`` a cell
     also shows the paper's number (:data:`PAPER_RESULTS`) where it reports one. With ``last`` > 1 a run's
-    score is its mean over its last ``last`` meta-tests (:func:`final_scores`).
+    score is its mean over its last ``last`` meta-tests (:func:`final_scores`). ``posterior`` scores the
+    PEARL runs with that meta-test z estimate (:func:`~sb3_pearl.plots.runs.load_evaluations`; None: each
+    run's own).
     """
     env_ids = table_envs(logdir, envs)
     columns = {
-        env_id: {algo: final_scores(runs, last) for algo, runs in load_env_runs(logdir, env_id).items()}
+        env_id: {
+            algo: final_scores(runs, last) for algo, runs in load_env_runs(logdir, env_id, posterior=posterior).items()
+        }
         for env_id in env_ids
     }
     cells = {env_id: column_cells(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
