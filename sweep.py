@@ -57,7 +57,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY:[V1, V2]",
         help="hyperparameters to vary: every combination of the listed values is a cell (with each algo, env, seed)",
     )
-    parser.add_argument("--eval-posterior", default="mean", help="meta-test z: mean or product")
+    parser.add_argument(
+        "--eval-posterior", default="mean", help="meta-test z estimate: mean, product, sample or online (default mean)"
+    )
+    parser.add_argument(
+        "--eval-also",
+        nargs="+",
+        default=[],
+        metavar="ESTIMATE",
+        help="PEARL: further z estimates each meta-test scores",
+    )
     parser.add_argument("--address", help="Ray cluster address (default: start Ray locally)")
     parser.add_argument("--num-cpus", type=int, help="local Ray: CPUs to use (default: all)")
     parser.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default 1)")
@@ -166,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                     overrides=grid_point(overrides, grid, values),
                     n_timesteps=args.n_timesteps,
                     eval_posterior=args.eval_posterior,
+                    eval_also=args.eval_also,
                     device="cpu",
                 ),
                 "".join(f" {key}={value}" for (key, _), value in zip(grid, values, strict=True)),

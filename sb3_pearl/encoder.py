@@ -45,6 +45,8 @@ class ContextEncoder(nn.Module):
     :param latent_dim: size of the task variable z.
     :param net_arch: hidden layer sizes (the PEARL paper's 3 x 200 by default).
     :param activation_fn: hidden activation.
+    :param reward_index: the reward's position in a context transition, which :meth:`set_reward_scale`
+        rescales (None: no reward feature to scale).
     """
 
     def __init__(
@@ -53,6 +55,7 @@ class ContextEncoder(nn.Module):
         latent_dim: int,
         net_arch: tuple[int, ...] | list[int] = DEFAULT_ENCODER_NET_ARCH,
         activation_fn: type[nn.Module] = nn.ReLU,
+        reward_index: int | None = None,
     ):
         super().__init__()
         if latent_dim < 1:
@@ -66,7 +69,15 @@ class ContextEncoder(nn.Module):
         self.net = nn.Sequential(*layers)
         self.context_dim = context_dim
         self.latent_dim = latent_dim
+        self.reward_index = reward_index
+        self.reward_scale = 1.0
         self.optimizer: th.optim.Optimizer
+
+    def set_reward_scale(self, scale: float) -> None:
+        """Multiply the reward feature of every context transition by ``scale`` before the network (1: raw)."""
+        if scale != 1.0 and self.reward_index is None:
+            raise ValueError("This encoder was built without a reward_index, so its rewards cannot be scaled.")
+        self.reward_scale = float(scale)
 
     def factors(self, context: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """Per-transition factors ``(means, variances)``, each ``[..., transitions, latent_dim]``."""
@@ -74,6 +85,11 @@ class ContextEncoder(nn.Module):
             raise ValueError(
                 f"Context transitions have {context.shape[-1]} features, the encoder expects {self.context_dim}."
             )
+        if self.reward_scale != 1.0:
+            assert self.reward_index is not None
+            scale = th.ones(self.context_dim, dtype=context.dtype, device=context.device)
+            scale[self.reward_index] = self.reward_scale
+            context = context * scale
         # The network may run in bf16 under autocast; the Gaussian maths that follows is done in fp32.
         mean, raw_variance = self.net(context).float().chunk(2, dim=-1)
         return mean, F.softplus(raw_variance).clamp_min(VARIANCE_FLOOR)

@@ -229,3 +229,37 @@ def test_an_encoder_of_another_shape_is_refused(point_env):
     other = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(latent_dim=3))
     with pytest.raises(ValueError, match="parameter shapes"):
         model.load_encoder(other)
+
+
+# -- study options: the KL's reduction, context reward normalisation --------------------------------------
+def test_kl_mean_over_tasks_is_the_sum_with_lambda_divided_by_the_meta_batch(point_env):
+    def trained(**kwargs):
+        model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(**kwargs))
+        model.learn(total_timesteps=300)
+        return model
+
+    summed = trained(kl_lambda=0.5, kl_reduction="sum")
+    averaged = trained(kl_lambda=0.5 * 2, kl_reduction="mean")  # meta_batch_size 2
+    for a, b in zip(summed.policy.parameters(), averaged.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="allowed: sum, mean"):
+        PEARL("ContextPolicy", point_env, kl_reduction="max", **tiny_pearl_kwargs())
+
+
+def test_normalized_context_rewards_divide_the_encoders_reward_feature_by_their_std(point_env, tmp_path):
+    model = PEARL("ContextPolicy", point_env, normalize_context_rewards=True, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=300)
+    buffer = model.replay_buffer
+    expected = 1.0 / buffer.rewards[buffer.is_transition].std()
+    assert model.context_reward_scale == pytest.approx(expected, rel=1e-5)
+    context = buffer.sample_context(np.arange(2), 6)
+    scaled = context.clone()
+    scaled[..., 4] *= model.context_reward_scale  # point robot: s (2), a (2), then r
+    means, _ = model.encoder.factors(context)
+    model.encoder.set_reward_scale(1.0)
+    th.testing.assert_close(means, model.encoder.factors(scaled)[0])
+    model.encoder.set_reward_scale(model.context_reward_scale)
+    model.save(tmp_path / "model")
+    loaded = PEARL.load(tmp_path / "model")
+    assert loaded.encoder.reward_scale == pytest.approx(expected, rel=1e-5)
+    assert PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs()).encoder.reward_scale == 1.0

@@ -30,6 +30,7 @@ from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
 POSTERIOR_ESTIMATES = ("mean", "product", "sample", "online")
+KL_REDUCTIONS = ("sum", "mean")
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -53,8 +54,10 @@ class PEARL(OffPolicyAlgorithm):
     :param meta_batch_size: tasks per gradient step, drawn without replacement from the training tasks.
     :param batch_size: RL transitions per task and gradient step.
     :param context_batch_size: context transitions per task and gradient step.
-    :param kl_lambda: weight of the KL term, summed over the meta-batch's tasks and latent dimensions
-        (as in the original code).
+    :param kl_lambda: weight of the KL term (summed over latent dimensions, then reduced over the
+        meta-batch's tasks by ``kl_reduction``).
+    :param kl_reduction: ``"sum"`` over the meta-batch's tasks (the original code's; the term then grows
+        with ``meta_batch_size``) or ``"mean"`` over them.
     :param learning_rate: learning rate of actor, critics, encoder and entropy coefficient (or schedule).
     :param buffer_size: replay capacity per task, in slots (one per transition plus one per episode end).
     :param tau: soft target update coefficient.
@@ -73,6 +76,11 @@ class PEARL(OffPolicyAlgorithm):
     :param target_entropy: target entropy of the learned coefficient (``"auto"``: -dim(A)).
     :param reward_scale: factor on rewards in the critic targets (the context sees raw rewards).
     :param use_next_obs_in_context: include s' in context transitions.
+    :param normalize_context_rewards: divide the reward feature of every context transition the encoder
+        sees (training, collection and meta-test) by the standard deviation of the rewards collected so
+        far (updated before each iteration's gradient steps; saved with the model as
+        ``context_reward_scale``), so that tasks whose rewards range over thousands do not dominate the
+        encoder's input. Default False (the paper's raw rewards).
     :param precision: ``"auto"`` (default), ``"fp32"`` or ``"bf16"``. With bf16 the networks' forward passes
         in the gradient steps run under ``torch.autocast`` with bfloat16 (AVX-512 BF16 or AMX on CPUs,
         tensor cores on CUDA); weights, optimizer state, log-probabilities, the tanh correction, the KL,
@@ -115,6 +123,7 @@ class PEARL(OffPolicyAlgorithm):
         batch_size: int = 256,
         context_batch_size: int = 100,
         kl_lambda: float = 0.1,
+        kl_reduction: str = "sum",
         learning_rate: float | Schedule = 3e-4,
         buffer_size: int = 100_000,
         tau: float = 0.005,
@@ -133,6 +142,7 @@ class PEARL(OffPolicyAlgorithm):
         target_entropy: str | float = "auto",
         reward_scale: float = 1.0,
         use_next_obs_in_context: bool = False,
+        normalize_context_rewards: bool = False,
         precision: str = "auto",
         freeze_encoder: bool = False,
         policy_kwargs: dict[str, Any] | None = None,
@@ -144,6 +154,8 @@ class PEARL(OffPolicyAlgorithm):
         _init_setup_model: bool = True,
     ):
         self._check_policy_name(policy)
+        if kl_reduction not in KL_REDUCTIONS:
+            raise ValueError(f"Unknown kl_reduction {kl_reduction!r}; allowed: {', '.join(KL_REDUCTIONS)}.")
         if precision not in PRECISIONS:
             raise ValueError(f"Unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}.")
         for name, value in (
@@ -206,6 +218,7 @@ class PEARL(OffPolicyAlgorithm):
         self.meta_batch_size = meta_batch_size
         self.context_batch_size = context_batch_size
         self.kl_lambda = kl_lambda
+        self.kl_reduction = kl_reduction
         self.n_train_tasks = n_train_tasks
         self.n_test_tasks = n_test_tasks
         self.task_seed = task_seed
@@ -219,6 +232,8 @@ class PEARL(OffPolicyAlgorithm):
         self.target_entropy = target_entropy
         self.reward_scale = reward_scale
         self.use_next_obs_in_context = use_next_obs_in_context
+        self.normalize_context_rewards = bool(normalize_context_rewards)
+        self.context_reward_scale = 1.0
         self.precision = precision
         self.precision_reason = "set explicitly"
         self.freeze_encoder = bool(freeze_encoder)
@@ -317,6 +332,16 @@ class PEARL(OffPolicyAlgorithm):
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
         self.encoder = self.policy.encoder
+        self.encoder.set_reward_scale(self.context_reward_scale)
+
+    def _update_context_reward_scale(self) -> None:
+        """``normalize_context_rewards``: the encoder's reward factor from every reward collected so far."""
+        if not self.normalize_context_rewards:
+            return
+        stored = self.replay_buffer.rewards[self.replay_buffer.is_transition]
+        std = float(stored.std()) if stored.size > 1 else 0.0
+        self.context_reward_scale = 1.0 / std if std > 1e-8 else 1.0
+        self.encoder.set_reward_scale(self.context_reward_scale)
 
     # -- data collection --------------------------------------------------------------------------------
     @th.no_grad()
@@ -448,6 +473,7 @@ class PEARL(OffPolicyAlgorithm):
                 break
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             with clock.phase("train"):
+                self._update_context_reward_scale()
                 self.train(self.gradient_steps, self.batch_size)
             self.n_iterations += 1
             with clock.phase("eval"):
@@ -525,7 +551,9 @@ class PEARL(OffPolicyAlgorithm):
             with self._autocast():
                 current_q = self.critic(obs, batch.actions, z)
             critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
-            encoder_critic_loss = critic_loss + self.kl_lambda * kl.sum()
+            kl_per_task = kl.sum(dim=-1)
+            kl_term = kl_per_task.sum() if self.kl_reduction == "sum" else kl_per_task.mean()
+            encoder_critic_loss = critic_loss + self.kl_lambda * kl_term
             self.critic.optimizer.zero_grad()
             self.encoder.optimizer.zero_grad()
             encoder_critic_loss.backward()

@@ -238,7 +238,14 @@ class ContextPolicy(BasePolicy):
         prototype = make_latent_transform(
             self.latent_transform, self.latent_dim, self.n_rbf, self.rbf_range, self.rbf_trainable
         )
-        self.encoder = ContextEncoder(self.context_dim, self.latent_dim, self.encoder_net_arch, self.activation_fn)
+        # A context transition is (s, a, r[, s']): the reward follows the observation and the action.
+        self.encoder = ContextEncoder(
+            self.context_dim,
+            self.latent_dim,
+            self.encoder_net_arch,
+            self.activation_fn,
+            reward_index=self.obs_dim + self.action_dim,
+        )
         self.actor = ContextActor(
             self.obs_dim, self.action_dim, copy.deepcopy(prototype), self.net_arch, self.activation_fn
         )
