@@ -485,3 +485,19 @@ def test_compute_table_reports_cpu_minutes_per_cell(logdir):
     assert rows["RBF-PEARL"] == ["10.0 (10-10) min wall, 2 runs", "3.0 (3-3) min, 3 runs"]
     # CPU: 7 runs x 180 s + 240 s + 120 s + SAC-200 2 x 60 s = 1740 s; wall: 2 x 600 s + 120 s = 1320 s.
     assert "In all: 0.5 CPU hours and 0.4 wall hours." in table
+
+
+def test_table_json_holds_the_markdown_cells_as_numbers(logdir, tmp_path):
+    import json
+
+    table = plots.final_table(logdir, reps=200, json_path=tmp_path / "table.json")
+    cells = json.loads((tmp_path / "table.json").read_text())
+    assert set(cells) == {"PEARL", "RBF-PEARL", "SAC-200", "SAC"}
+    cell = cells["RBF-PEARL"][POINT]
+    mean, std = seed_mean_std("rbf_pearl", POINT)
+    assert cell["mean"] == pytest.approx(mean[-1]) and cell["std"] == pytest.approx(std[-1])
+    assert cell["n_seeds"] == 3 and cell["iqm_ci"][0] <= cell["iqm"] <= cell["iqm_ci"][1]
+    assert (
+        f"(IQM {cell['iqm']:.2f} [{cell['iqm_ci'][0]:.2f}, {cell['iqm_ci'][1]:.2f}])"
+        in table_rows(table)["RBF-PEARL"][1]
+    )

@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="score a run by its mean over its last N meta-tests (default 1: the final one)",
     )
     table.add_argument("--posterior", help=POSTERIOR_HELP)
+    table.add_argument(
+        "--json", metavar="FILE", help="also write the cells as JSON: {algorithm: {env id: {mean, ...}}}"
+    )
     compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
     compute.add_argument("logdir")
     compute.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
@@ -115,7 +118,13 @@ def run_command(args: argparse.Namespace) -> Figure | str:
         if args.reps < 1:
             raise PlotError(f"--reps must be >= 1, got {args.reps}.")
         return final_table(
-            args.logdir, args.envs, args.reps, with_paper=args.paper, last=args.last, posterior=args.posterior
+            args.logdir,
+            args.envs,
+            args.reps,
+            with_paper=args.paper,
+            last=args.last,
+            posterior=args.posterior,
+            json_path=args.json,
         )
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -128,19 +130,38 @@ def table_envs(logdir: str | Path, envs: Sequence[str] | None) -> list[str]:
     return list(found) if envs is None else list(envs)
 
 
-def column_cells(scores: dict[str, np.ndarray], reps: int, bootstrap_seed: int) -> dict[str, str]:
+def column_cells(scores: dict[str, np.ndarray], intervals: dict[str, tuple[float, float, float]]) -> dict[str, str]:
     """The formatted cells of one environment's column, by algorithm, with the best mean in bold.
 
     Full SAC and the oracle are not ranked: the first learns every test task from scratch with far more
     steps than the others, the second is told the task.
     """
-    intervals = iqm_intervals(scores, reps, bootstrap_seed)
     means = {algo: float(matrix.mean()) for algo, matrix in scores.items()}
     decimals = column_decimals(list(means.values()))
     best = max((mean for algo, mean in means.items() if algo not in UNRANKED_ALGOS), default=math.nan)
     return {
         algo: format_cell(matrix, intervals[algo], decimals, means[algo] == best) for algo, matrix in scores.items()
     }
+
+
+def cells_as_json(
+    columns: dict[str, dict[str, np.ndarray]], intervals: dict[str, dict[str, tuple[float, float, float]]]
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """The table's cells as plain data: ``{algorithm name: {env id: {"mean", "std", "n_seeds", "iqm",
+    "iqm_ci": [low, high]}}}``, mean and std over seeds of each seed's mean over the tasks."""
+    cells: dict[str, dict[str, dict[str, Any]]] = {}
+    for env_id, scores in columns.items():
+        for algo, matrix in scores.items():
+            per_seed = matrix.mean(axis=1)
+            iqm, low, high = intervals[env_id][algo]
+            cells.setdefault(algo_name(algo), {})[env_id] = {
+                "mean": float(per_seed.mean()),
+                "std": float(per_seed.std()),
+                "n_seeds": len(matrix),
+                "iqm": iqm,
+                "iqm_ci": [low, high],
+            }
+    return cells
 
 
 def seed_note(columns: dict[str, dict[str, np.ndarray]]) -> str:
@@ -161,6 +182,7 @@ def final_table(
     with_paper: bool = False,
     last: int = 1,
     posterior: str | None = None,
+    json_path: str | Path | None = None,
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
@@ -170,7 +192,7 @@ def final_table(
     also shows the paper's number (:data:`PAPER_RESULTS`) where it reports one. With ``last`` > 1 a run's
     score is its mean over its last ``last`` meta-tests (:func:`final_scores`). ``posterior`` scores the
     PEARL runs with that meta-test z estimate (:func:`~sb3_pearl.plots.runs.load_evaluations`; None: each
-    run's own).
+    run's own). ``json_path`` also writes the same cells as JSON (:func:`cells_as_json`), for scripts.
     """
     env_ids = table_envs(logdir, envs)
     columns = {
@@ -179,7 +201,11 @@ def final_table(
         }
         for env_id in env_ids
     }
-    cells = {env_id: column_cells(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
+    intervals = {env_id: iqm_intervals(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
+    if json_path is not None:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(cells_as_json(columns, intervals), indent=2) + "\n")
+    cells = {env_id: column_cells(scores, intervals[env_id]) for env_id, scores in columns.items()}
     if with_paper:
         for env_id, column in cells.items():
             for algo in column:
