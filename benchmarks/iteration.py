@@ -12,7 +12,9 @@ process (``time.process_time``):
   with the achieved GFLOP/s (the step's matmul FLOPs over its time) against plain matmuls of the step's
   own layer shapes on this thread;
 - meta-test: the 20 test tasks with the run's protocol (200 exploration steps, one evaluation episode,
-  seeded), on one env against a VecEnv of 20; the two must give the same returns (up to float rounding).
+  seeded) three ways: today's loop (per task ``adapt`` on one env, then SB3's ``evaluate_policy``,
+  :func:`sb3_pearl.evaluation.adapt_and_evaluate`), :func:`sb3_pearl.evaluate_meta` on one env, and
+  ``evaluate_meta`` on a VecEnv of 20; all three must give the same returns (up to float rounding).
 
     python benchmarks/iteration.py [--envs ID ...] [--grad-steps 50] [--out results/benchmarks/iteration.json]
 """
@@ -31,6 +33,7 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_pearl import PEARL, evaluate_meta
+from sb3_pearl.evaluation import adapt_and_evaluate
 from sb3_pearl.experiment import constructor_kwargs, resolve_config
 from sb3_pearl.pearl.precision import cpu_model_name
 from sb3_pearl.sac_baselines import EVAL_SEED
@@ -42,6 +45,7 @@ ENV_IDS = (
     "SocialRL/Racer-v0",
 )
 N_TRAIN_TASKS = 10
+META_TEST_KEYS = {"today": "today", "one_at_a_time": "one", "batched": "wide"}
 
 
 def build_model(env_id: str, n_envs: int) -> tuple[PEARL, dict]:
@@ -125,6 +129,20 @@ def benchmark_env(env_id: str, grad_steps: int) -> dict:
     protocol = {"n_explore_steps": config.n_explore_steps, "posterior": config.eval_posterior, "seed": EVAL_SEED}
     results = {}
     meta_test = {
+        "today": cpu_seconds(
+            lambda: results.update(
+                today=adapt_and_evaluate(
+                    batched,
+                    config.make_env(),
+                    test_tasks,
+                    config.n_explore_steps,
+                    1,
+                    True,
+                    EVAL_SEED,
+                    posterior=config.eval_posterior,
+                )[0]
+            )
+        ),
         "one_at_a_time": cpu_seconds(
             lambda: results.update(one=evaluate_meta(batched, config.make_env(), test_tasks, **protocol)[0])
         ),
@@ -151,9 +169,11 @@ def benchmark_env(env_id: str, grad_steps: int) -> dict:
         "step_gflops": step_gflops,
         "plain_matmul_gflops": plain_matmul_gflops(batched),
         "meta_test_s": meta_test,
-        "meta_test_ratio": meta_test["batched"] / meta_test["one_at_a_time"],
-        "meta_test_return": {"one_at_a_time": float(results["one"].mean()), "batched": float(results["wide"].mean())},
-        "meta_test_max_abs_difference": float(np.abs(results["one"] - results["wide"]).max()),
+        "meta_test_ratio": meta_test["batched"] / meta_test["today"],
+        "meta_test_return": {name: float(results[key].mean()) for name, key in META_TEST_KEYS.items()},
+        "meta_test_max_abs_difference": float(
+            max(np.abs(results[key] - results["today"]).max() for key in META_TEST_KEYS.values())
+        ),
     }
 
 
@@ -179,9 +199,10 @@ def main() -> None:
             f"{result['collect_s']['batched']:.2f} s ({result['collect_ratio']:.2f} x); gradient step "
             f"{result['gradient_step_ms']:.1f} ms, {result['step_gflops']:.1f} GFLOP/s against "
             f"{result['plain_matmul_gflops']:.1f} for plain matmuls of its shapes; meta-test "
-            f"{result['meta_test_s']['one_at_a_time']:.1f} -> {result['meta_test_s']['batched']:.1f} s "
-            f"({result['meta_test_ratio']:.2f} x), returns {result['meta_test_return']['one_at_a_time']:.2f} / "
-            f"{result['meta_test_return']['batched']:.2f}",
+            f"{result['meta_test_s']['today']:.1f} (today) / {result['meta_test_s']['one_at_a_time']:.1f} "
+            f"(evaluate_meta, one env) -> {result['meta_test_s']['batched']:.1f} s batched "
+            f"({result['meta_test_ratio']:.2f} x today's), returns "
+            + " / ".join(f"{value:.2f}" for value in result["meta_test_return"].values()),
             flush=True,
         )
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -215,3 +215,19 @@ def test_the_meta_test_callback_saves_every_estimate_and_the_plots_read_each(tra
         load_evaluations(tmp_path, "rbf_pearl", posterior="online")
     with pytest.raises(ValueError, match="name each estimate once"):
         MetaEvalCallback(gym.make(ENV_ID), posterior="mean", extra_posteriors=("mean",))
+
+
+def test_the_progress_bar_counts_the_steps_that_count(monkeypatch):
+    from sb3_pearl.pearl.pearl import TimestepProgressBarCallback
+
+    counts = []
+    close = TimestepProgressBarCallback._on_training_end
+
+    def record(self):
+        counts.append(self.pbar.n)
+        close(self)
+
+    monkeypatch.setattr(TimestepProgressBarCallback, "_on_training_end", record)
+    model = batched_model(n_envs=4)  # 3 tasks per iteration: a sub-env is idle in every round
+    model.learn(total_timesteps=400, progress_bar=True)
+    assert counts == [model.num_timesteps]

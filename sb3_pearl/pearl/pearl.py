@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
@@ -349,13 +349,17 @@ class PEARL(OffPolicyAlgorithm):
         """z ``[len(task_indices), latent_dim]`` for the next collected episode of each task: from the
         prior, or z ~ q(z | c) with c drawn from the task's encoder buffer (from the prior while that is
         empty)."""
-        z = th.randn(len(task_indices), self.latent_dim, device=self.device)
-        if use_posterior:
-            with_context = np.flatnonzero(self.replay_buffer.encoder_count[task_indices] > 0)
-            if with_context.size:
-                context = self.replay_buffer.sample_context(task_indices[with_context], self.context_batch_size)
-                mean, variance = self.encoder.posterior(context)
-                z[th.as_tensor(with_context, device=self.device)] = mean + variance.sqrt() * th.randn_like(mean)
+        z = th.empty(len(task_indices), self.latent_dim, device=self.device)
+        has_context = self.replay_buffer.encoder_count[task_indices] > 0 if use_posterior else np.zeros(len(z), bool)
+        from_prior, from_posterior = np.flatnonzero(~has_context), np.flatnonzero(has_context)
+        if from_prior.size:
+            z[th.as_tensor(from_prior, device=self.device)] = th.randn(
+                len(from_prior), self.latent_dim, device=self.device
+            )
+        if from_posterior.size:
+            context = self.replay_buffer.sample_context(task_indices[from_posterior], self.context_batch_size)
+            mean, variance = self.encoder.posterior(context)
+            z[th.as_tensor(from_posterior, device=self.device)] = mean + variance.sqrt() * th.randn_like(mean)
         return z
 
     def _collect(
@@ -487,6 +491,19 @@ class PEARL(OffPolicyAlgorithm):
                 iteration_callback.on_iteration_logged()
         callback.on_training_end()
         return self
+
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        """SB3's callback set-up, with a progress bar that advances by the steps that count: a wave of
+        fewer tasks than sub-envs steps every sub-env, but only the tasks' steps are timesteps."""
+        if progress_bar:
+            if callback is None:
+                callbacks: list[BaseCallback] = []
+            elif isinstance(callback, list):
+                callbacks = list(callback)
+            else:
+                callbacks = [callback if isinstance(callback, BaseCallback) else ConvertCallback(callback)]
+            callback = CallbackList([*callbacks, TimestepProgressBarCallback()])
+        return super()._init_callback(callback, progress_bar=False)
 
     def _autocast(self) -> th.autocast:
         """Autocast context of the networks' forward passes: bf16 for ``precision="bf16"``, else a no-op."""
@@ -823,3 +840,16 @@ def task_waves(draws: np.ndarray, width: int) -> list[np.ndarray]:
         waves[index].append(task)
         last_wave[task] = index
     return [np.array(wave, dtype=np.int64) for wave in waves]
+
+
+class TimestepProgressBarCallback(ProgressBarCallback):
+    """SB3's progress bar, advanced by the growth of ``num_timesteps`` instead of ``num_envs`` per step."""
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self.counted = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        self.pbar.update(self.model.num_timesteps - self.counted)
+        self.counted = self.model.num_timesteps
+        return True
