@@ -647,7 +647,11 @@ def final_summary(config: RunConfig, run_dir: pathlib.Path) -> str:
         return f"Finished: {run_dir} (no evaluation was scheduled)."
     with np.load(path) as data:
         steps, returns = int(data["timesteps"][-1]), float(data["results"][-1].mean())
+        others = {name: float(data[f"task_returns_{name}"][-1].mean()) for name in config.eval_also}
     line = f"Finished: final evaluation at {steps} steps: return {returns:.2f} on the test tasks"
+    if others:
+        scored = ", ".join(f"{value:.2f} ({name} z)" for name, value in others.items())
+        line += f" with the {config.eval_posterior} z estimate, {scored}"
     levels = reference_levels(config.env_id)
     if levels is not None:
         line += f" (task-blind {levels['task_blind']}, oracle {levels['oracle']}: {levels['source']})"

@@ -206,3 +206,12 @@ def test_grid_items_are_yaml_lists_of_alternatives():
     for item, message in (("n_rbf", "must look like"), ("n_rbf:3", "non-empty YAML list"), ("n_rbf:[]", "non-empty")):
         with pytest.raises(ConfigError, match=message):
             parse_grid([item])
+
+
+@pytest.mark.parametrize("algo", PEARL_ALGORITHMS)
+def test_cpu_scale_pearl_entries_choose_their_precision_and_collect_an_iterations_tasks_side_by_side(algo):
+    for env_id in ENV_IDS:
+        config = resolve_config(algo, env_id)
+        assert config.hyperparams["precision"] == "auto", env_id
+        assert config.n_envs == config.hyperparams["n_tasks_per_iteration"], env_id
+        assert resolve_config(algo, env_id, scale="paper").hyperparams["precision"] == "fp32", env_id

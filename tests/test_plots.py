@@ -501,3 +501,17 @@ def test_table_json_holds_the_markdown_cells_as_numbers(logdir, tmp_path):
         f"(IQM {cell['iqm']:.2f} [{cell['iqm_ci'][0]:.2f}, {cell['iqm_ci'][1]:.2f}])"
         in table_rows(table)["RBF-PEARL"][1]
     )
+
+
+def test_compute_table_adds_each_phases_share_where_runs_logged_it(logdir):
+    header = ["time/total_timesteps", "time/cpu_seconds", "time/collect_s", "time/train_s", "time/eval_s"]
+    for (algo, env_id), runs in RETURNS.items():
+        for seed in range(1, len(runs) + 1):
+            run_dir = logdir / algo / f"{plots.env_slug(env_id)}_{seed}"
+            if algo == "rbf_pearl":  # two iterations: 10 + 5 s collecting, 60 + 60 s training, 0 + 15 s testing
+                write_csv(run_dir, header, [["100", "70", "10", "60", "0"], ["300", "150", "5", "60", "15"]])
+            else:
+                write_csv(run_dir, ["time/total_timesteps", "time/cpu_seconds"], [["100", "60"], ["300", "180"]])
+    rows = table_rows(plots.compute_table(logdir, envs=[POINT]))
+    assert rows["RBF-PEARL"] == ["2.5 (2-2) min, 3 runs; collect 10 %, train 80 %, eval 10 %"]
+    assert rows["PEARL"] == ["3.0 (3-3) min, 2 runs"], "no split where none was logged"

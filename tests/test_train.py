@@ -555,13 +555,13 @@ def test_sac_baselines_meet_pearls_meta_test_tasks():
 def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, capsys):
     from sb3_pearl.plots.cli import main as plots_main
 
-    assert train_cli(tmp_path, "rbf_pearl", "--eval-also", "product", "online") == 0
+    assert train_cli(tmp_path, "rbf_pearl", "--eval-also", "product", "online", "-v", "1") == 0
     run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
     assert read_config(run_dir).eval_also == ["product", "online"]
     with np.load(run_dir / "evaluations.npz") as data:
         assert data["task_returns_online"].shape == data["task_returns"].shape
         product_final = data["task_returns_product"][-1].mean()
-    capsys.readouterr()
+    assert f"{product_final:.2f} (product z)" in capsys.readouterr().out, "the final line shows every estimate"
     plots_main(["table", str(tmp_path), "--posterior", "product"])
     assert f"{product_final:.1f}" in capsys.readouterr().out
     for argv, message in (

@@ -23,6 +23,8 @@ WALL_KEY = "time/time_elapsed"
 # SAC-200 and per-task SAC train one SAC per test task and log each task's time in its own row.
 TASK_CPU_KEY = "time/task_cpu_seconds"
 TASK_WALL_KEY = "time/task_seconds"
+# PEARL's CPU seconds per phase and iteration (sb3_pearl.callbacks.PhaseClock).
+PHASE_KEYS = {"collect": "time/collect_s", "train": "time/train_s", "eval": "time/eval_s"}
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,24 @@ def run_compute(run_dir: Path) -> RunCompute:
     return RunCompute(cpu_seconds, wall_seconds)
 
 
+def phase_seconds(run_dir: Path) -> dict[str, float] | None:
+    """A PEARL run's CPU seconds per phase (summed over its iterations), or None if it logged no split."""
+    progress = read_progress(run_dir / "progress.csv")
+    if not all(key in progress for key in PHASE_KEYS.values()):
+        return None
+    return {phase: float(np.nansum(progress[key])) for phase, key in PHASE_KEYS.items()}
+
+
+def format_phases(splits: Sequence[dict[str, float] | None]) -> str:
+    """``; collect a %, train b %, eval c %`` over the runs that logged a split (empty if none did)."""
+    logged = [split for split in splits if split is not None]
+    if not logged:
+        return ""
+    totals = {phase: sum(split[phase] for split in logged) for phase in PHASE_KEYS}
+    whole = sum(totals.values()) or 1.0
+    return "; " + ", ".join(f"{phase} {100 * seconds / whole:.0f} %" for phase, seconds in totals.items())
+
+
 def format_compute(runs: Sequence[RunCompute]) -> str:
     """``minutes per run (runs)`` of one cell, mean over its runs; a wall time is marked as such."""
     minutes = [run.seconds / 60 for run in runs if not math.isnan(run.seconds)]
@@ -113,7 +133,8 @@ def compute_table(logdir: str | Path, envs: Sequence[str] | None = None) -> str:
         for algo, runs in load_env_runs(logdir, env_id).items():
             computes = [run_compute(run.path) for run in runs]
             totals += computes
-            cells.setdefault(algo, {})[env_id] = format_compute(computes)
+            phases = format_phases([phase_seconds(run.path) for run in runs])
+            cells.setdefault(algo, {})[env_id] = format_compute(computes) + phases
     header = ["Algorithm", *(env_name(env_id) for env_id in env_ids)]
     lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
     for algo in sort_algos(list(cells)):
@@ -125,8 +146,8 @@ def compute_table(logdir: str | Path, envs: Sequence[str] | None = None) -> str:
         "",
         "Minutes of CPU time per run (mean, with the range over runs), from each run's progress.csv "
         "(`time/cpu_seconds`, summed over the segments of a resumed run; SAC-200: the sum over its test "
-        'tasks); "wall": the cell has runs (or parts of runs) that logged only the wall clock. In all: '
-        + (" and ".join(in_all) or "nothing logged")
-        + ".",
+        'tasks); "wall": the cell has runs (or parts of runs) that logged only the wall clock; PEARL runs that '
+        "logged their time per phase (`time/collect_s`, `time/train_s`, `time/eval_s`) add each phase's share "
+        "of it. In all: " + (" and ".join(in_all) or "nothing logged") + ".",
     ]
     return "\n".join(lines)
