@@ -10,7 +10,15 @@ import pytest
 import yaml
 
 from envs import ENV_IDS
-from sb3_pearl.experiment import ALGORITHMS, HYPERPARAMS_DIR, HYPERPARAMS_FILES, PEARL_ALGORITHMS, resolve_config
+from sb3_pearl.experiment import (
+    ALGORITHMS,
+    HYPERPARAMS_DIR,
+    HYPERPARAMS_FILES,
+    PEARL_ALGORITHMS,
+    REFERENCES_FILE,
+    reference_levels,
+    resolve_config,
+)
 from sb3_pearl.hyperparams import ConfigError, merge, parse_grid, parse_overrides, resolve_entry
 
 # The paper's per-family settings (ENVIRONMENTS.md section 5): latent d, RBF units k, meta-training steps.
@@ -171,8 +179,16 @@ def test_sac_baselines_use_pearls_test_tasks(algo, scale):
 
 
 def test_files_are_the_documented_ones():
-    files = {HYPERPARAMS_FILES.get(algo, algo) for algo in ALGORITHMS}
+    # One file per algorithm (the multi-task SACs share one), and the envs' reference levels.
+    files = {HYPERPARAMS_FILES.get(algo, algo) for algo in ALGORITHMS} | {REFERENCES_FILE.stem}
     assert sorted(path.stem for path in pathlib.Path(HYPERPARAMS_DIR).glob("*.yml")) == sorted(files)
+
+
+def test_every_env_has_reference_levels_with_their_source():
+    for env_id in ENV_IDS:
+        levels = reference_levels(env_id)
+        assert levels is not None, env_id
+        assert levels["task_blind"] < levels["oracle"] and levels["source"], env_id
 
 
 @pytest.mark.parametrize(("scale", "limit_gb"), [("cpu", 6.0), ("paper", 12.0)])

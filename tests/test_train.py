@@ -561,7 +561,9 @@ def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, c
     with np.load(run_dir / "evaluations.npz") as data:
         assert data["task_returns_online"].shape == data["task_returns"].shape
         product_final = data["task_returns_product"][-1].mean()
-    assert f"{product_final:.2f} (product z)" in capsys.readouterr().out, "the final line shows every estimate"
+    last_line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert f"{product_final:.2f} (product z)" in last_line, "the final line shows every estimate"
+    assert "(task-blind -15.9, oracle -6.4: python scripts/reference_policies.py" in last_line
     plots_main(["table", str(tmp_path), "--posterior", "product"])
     assert f"{product_final:.1f}" in capsys.readouterr().out
     for argv, message in (

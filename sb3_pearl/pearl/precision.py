@@ -40,30 +40,28 @@ class PrecisionChoice(NamedTuple):
     reason: str
 
 
-def cpu_flags(cpuinfo: pathlib.Path = CPUINFO) -> frozenset[str] | None:
-    """The feature flags of the first CPU in ``/proc/cpuinfo``, or None where they cannot be read."""
+def cpuinfo_field(names: tuple[str, ...], cpuinfo: pathlib.Path = CPUINFO) -> str | None:
+    """The value of the first ``/proc/cpuinfo`` line whose key is one of ``names`` (None where absent)."""
     try:
         text = cpuinfo.read_text()
     except OSError:
         return None
     for line in text.splitlines():
         key, _, value = line.partition(":")
-        if key.strip().lower() in ("flags", "features"):
-            return frozenset(value.split())
+        if key.strip().lower() in names:
+            return value.strip()
     return None
+
+
+def cpu_flags(cpuinfo: pathlib.Path = CPUINFO) -> frozenset[str] | None:
+    """The feature flags of the first CPU (x86 ``flags``, Arm ``Features``), or None where they cannot be read."""
+    flags = cpuinfo_field(("flags", "features"), cpuinfo)
+    return None if flags is None else frozenset(flags.split())
 
 
 def cpu_model_name(cpuinfo: pathlib.Path = CPUINFO) -> str | None:
-    """The CPU's model name from ``/proc/cpuinfo`` (None where it cannot be read), for run records."""
-    try:
-        text = cpuinfo.read_text()
-    except OSError:
-        return None
-    for line in text.splitlines():
-        key, _, value = line.partition(":")
-        if key.strip().lower() == "model name":
-            return value.strip()
-    return None
+    """The CPU's model name (None where it cannot be read), for run records."""
+    return cpuinfo_field(("model name",), cpuinfo)
 
 
 def time_forward_backward(
