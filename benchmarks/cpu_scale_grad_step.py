@@ -4,7 +4,7 @@ For each env, RBF-PEARL is built from the cpu-scale configuration (10 training t
 before timing), fills its buffer with the initial collection, and times ``--steps`` gradient steps per
 repeat, alternating fp32 and bf16; the median over ``--repeats`` is reported and written to ``--out``.
 
-    python benchmarks/cpu_scale_grad_step.py [--steps 60] [--repeats 3] [--threads 1] [--out FILE]
+    python benchmarks/cpu_scale_grad_step.py [--envs ID ...] [--steps 60] [--repeats 3] [--threads 1] [--out FILE]
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ def build_model(env_id: str, precision: str) -> PEARL:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=list(ENV_IDS), help="env ids (default: racer, navigation, gaze)")
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
@@ -42,7 +43,7 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     results = {}
-    for env_id in ENV_IDS:
+    for env_id in args.envs:
         models = {precision: build_model(env_id, precision) for precision in PRECISIONS}
         timings: dict[str, list[float]] = {precision: [] for precision in PRECISIONS}
         for _ in range(args.repeats):
