@@ -15,6 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Event
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_pearl.atomic_files import savez_atomically
 from sb3_pearl.evaluation import evaluate_meta, evaluate_meta_estimates
 
 
@@ -129,7 +130,7 @@ class EvaluationLog:
         os.makedirs(folder, exist_ok=True)
         task_returns = np.stack(self.task_returns)
         task_lengths = np.stack(self.task_lengths)
-        np.savez(
+        savez_atomically(
             os.path.join(folder, "evaluations.npz"),
             timesteps=np.array(self.timesteps),
             iterations=np.array(self.iterations),

@@ -9,7 +9,8 @@ replay buffer and the states of every random generator that training draws from 
 generator, torch, the training env's ``np_random``). Restoring the generators after ``learn()``'s own
 setup makes a resumed run take the same steps as an uninterrupted one. Writes go to a temporary folder
 that replaces the previous checkpoint only when complete, so a kill during the write leaves the previous
-checkpoint intact.
+checkpoint intact. Each checkpoint also keeps copies of the run's logs (``evaluations.npz``,
+``progress.csv``) as they were when it was taken, which a resume puts back.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import pathlib
 import pickle
 import random
 import shutil
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -26,7 +28,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_pearl.atomic_files import replaced_on_success
 from sb3_pearl.callbacks import IterationCallback
+from sb3_pearl.guards import check_finite_model
 
 CHECKPOINT_DIR = "checkpoint"
 MODEL_FILE = "model.zip"
@@ -61,19 +65,24 @@ def restore_rng_states(states: dict[str, Any], env: VecEnv | None) -> None:
             generator.bit_generator.state = state
 
 
-def save_checkpoint(model: BaseAlgorithm, folder: str | pathlib.Path) -> None:
-    """Write model, replay buffer (off-policy models) and random states to ``folder``, replacing an older
-    checkpoint whole."""
+def save_checkpoint(model: BaseAlgorithm, folder: str | pathlib.Path, run_files: Sequence[pathlib.Path] = ()) -> None:
+    """Write model, replay buffer (off-policy models), random states and copies of ``run_files`` (the
+    run's evaluation log and ``progress.csv`` as they are now, for :func:`restore_run_files`) to
+    ``folder``, replacing an older checkpoint whole. A model with non-finite parameters is refused."""
     folder = pathlib.Path(folder)
     partial = folder.with_name(folder.name + ".partial")
     previous = folder.with_name(folder.name + ".previous")
     shutil.rmtree(partial, ignore_errors=True)
+    check_finite_model(model, f"the checkpoint {folder}")
     partial.mkdir(parents=True)
     model.save(partial / MODEL_FILE)
     if isinstance(model, OffPolicyAlgorithm):
         model.save_replay_buffer(partial / BUFFER_FILE)
     with (partial / RNG_FILE).open("wb") as file:
         pickle.dump(capture_rng_states(model.get_env()), file)
+    for path in run_files:
+        if path.is_file():
+            shutil.copy2(path, partial / path.name)
     if folder.exists():
         shutil.rmtree(previous, ignore_errors=True)
         folder.rename(previous)
@@ -92,6 +101,20 @@ def find_checkpoint(folder: str | pathlib.Path, with_buffer: bool = True) -> pat
     return None
 
 
+def restore_run_files(checkpoint: pathlib.Path, run_dir: pathlib.Path, names: Sequence[str]) -> list[str]:
+    """Put the checkpoint's copies of the run files ``names`` back into ``run_dir`` (each renamed into
+    place), so that a resumed run continues its logs exactly as they were at the checkpoint, whatever a
+    kill after it did to them. Returns the names restored (a checkpoint written before copies existed
+    has none; the logs are then truncated instead)."""
+    restored = []
+    for name in names:
+        if (checkpoint / name).is_file():
+            with replaced_on_success(run_dir / name) as partial:
+                shutil.copy2(checkpoint / name, partial)
+            restored.append(name)
+    return restored
+
+
 def load_rng_states(folder: str | pathlib.Path) -> dict[str, Any]:
     """The random states stored in a checkpoint folder."""
     with (pathlib.Path(folder) / RNG_FILE).open("rb") as file:
@@ -104,10 +127,18 @@ class ResumableCheckpointCallback(IterationCallback):
     :param folder: the checkpoint folder (replaced whole at every checkpoint).
     :param save_freq: iterations between checkpoints (0: never).
     :param rng_states: random states to restore when training starts (from the checkpoint resumed).
+    :param run_files: files of the run folder each checkpoint keeps a copy of (its logs).
     """
 
-    def __init__(self, folder: str | pathlib.Path, save_freq: int, rng_states: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        folder: str | pathlib.Path,
+        save_freq: int,
+        rng_states: dict[str, Any] | None = None,
+        run_files: Sequence[pathlib.Path] = (),
+    ):
         super().__init__()
+        self.run_files = tuple(run_files)
         if save_freq < 0:
             raise ValueError(f"save_freq must be >= 0 (iterations; 0 disables checkpoints), got {save_freq}.")
         self.folder = pathlib.Path(folder)
@@ -123,7 +154,7 @@ class ResumableCheckpointCallback(IterationCallback):
     def _on_iteration_logged(self) -> None:
         # After the iteration's evaluation and log row, so that a resumed run repeats neither.
         if self.save_freq > 0 and self.model.n_iterations % self.save_freq == 0:
-            save_checkpoint(self.model, self.folder)
+            save_checkpoint(self.model, self.folder, self.run_files)
 
 
 class StepCheckpointCallback(ResumableCheckpointCallback):
@@ -139,8 +170,9 @@ class StepCheckpointCallback(ResumableCheckpointCallback):
         save_freq: int,
         rng_states: dict[str, Any] | None = None,
         at: str = "episode_end",
+        run_files: Sequence[pathlib.Path] = (),
     ):
-        super().__init__(folder, save_freq, rng_states)
+        super().__init__(folder, save_freq, rng_states, run_files)
         if at not in self.SAFE_POINTS:
             raise ValueError(f"Unknown checkpoint point {at!r}; allowed: {', '.join(self.SAFE_POINTS)}.")
         self.at = at
@@ -156,7 +188,7 @@ class StepCheckpointCallback(ResumableCheckpointCallback):
 
     def _save_if_due(self) -> None:
         if self.save_freq > 0 and self.num_timesteps >= self.next_save:
-            save_checkpoint(self.model, self.folder)
+            save_checkpoint(self.model, self.folder, self.run_files)
             self._schedule_next()
 
     def _on_step(self) -> bool:

@@ -49,7 +49,7 @@ from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl.pearl.precision import cpu_model_name
 from sb3_pearl.rl2 import RL2, GRUActorCriticPolicy
 from sb3_pearl.rl2.training import train_rl2
-from sb3_pearl.run_training import EVALUATIONS_FILE, train_in_run_folder
+from sb3_pearl.run_training import EVALUATIONS_FILE, model_file_is_complete, npz_is_complete, train_in_run_folder
 from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
 from sb3_pearl.task_wrappers import TaskEncodingWrapper
 from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
@@ -448,8 +448,16 @@ def find_run(log_folder: str | pathlib.Path, config: RunConfig) -> pathlib.Path 
 
 
 def is_finished(run_dir: pathlib.Path, config: RunConfig) -> bool:
-    """Whether the run in ``run_dir`` has its final file (PEARL: the model; SAC baselines: the evaluations)."""
-    return (run_dir / final_file(config)).is_file()
+    """Whether the run in ``run_dir`` is complete: its final file whole (the model, trained for the run's
+    steps, or the SAC baselines' evaluations over every task) and its evaluation log readable. A file a
+    kill cut short, or an empty one, does not count, so ``--resume`` and ``sweep --continue`` take the
+    run up again from its checkpoint."""
+    evaluations = run_dir / EVALUATIONS_FILE
+    if config.algo in SAC_ALGORITHMS:
+        return npz_is_complete(evaluations, ("timesteps", "task_returns"))
+    if not model_file_is_complete(run_dir / MODEL_FILE, config.n_timesteps):
+        return False
+    return not evaluations.exists() or npz_is_complete(evaluations, ("timesteps", "task_returns"))
 
 
 def final_file(config: RunConfig) -> str:
@@ -598,8 +606,8 @@ def train_iterative(
         make_model=make_model,
         load_model=lambda path: algorithm.load(path, env=env, device=config.device),
         evaluation=evaluation,
-        make_saver=lambda rng_states: ResumableCheckpointCallback(
-            run_dir / CHECKPOINT_DIR, config.save_freq, rng_states
+        make_saver=lambda rng_states, run_files: ResumableCheckpointCallback(
+            run_dir / CHECKPOINT_DIR, config.save_freq, rng_states, run_files
         ),
         n_timesteps=config.n_timesteps,
         resume=resume,

@@ -128,7 +128,9 @@ def train_multitask_sac(
         make_model=lambda: SAC(env=train_env, seed=seed, device=device, verbose=verbose, **sac_kwargs),
         load_model=lambda path: SAC.load(path, env=train_env, device=device),
         evaluation=evaluation,
-        make_saver=lambda rng_states: StepCheckpointCallback(run_dir / CHECKPOINT_DIR, save_freq, rng_states),
+        make_saver=lambda rng_states, run_files: StepCheckpointCallback(
+            run_dir / CHECKPOINT_DIR, save_freq, rng_states, run_files=run_files
+        ),
         n_timesteps=n_timesteps,
         resume=resume,
         progress=progress,

@@ -28,7 +28,10 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from sb3_pearl.atomic_files import save_model, savez_atomically
+from sb3_pearl.guards import NonFiniteGuardCallback
 from sb3_pearl.run_logger import make_run_logger
+from sb3_pearl.run_training import npz_is_complete
 from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
 
 # Seed of the meta-test episodes (task i: EVAL_SEED + i), shared with PEARL's meta-tests in train.py.
@@ -97,7 +100,7 @@ def train_on_task(
     model = SAC(env=train_env, seed=task_seed(seed, task_index), device=device, **sac_kwargs)
     model.set_logger(make_run_logger(task_dir, verbose=0))
     if algo == "sac200":
-        model.learn(n_timesteps, callback=callbacks or None, progress_bar=progress)
+        model.learn(n_timesteps, callback=[NonFiniteGuardCallback(), *callbacks], progress_bar=progress)
         eval_env.seed(EVAL_SEED + task_index)
         returns, lengths = evaluate_policy(model, eval_env, n_eval_episodes=1, return_episode_rewards=True)
         result = {
@@ -108,14 +111,14 @@ def train_on_task(
     else:
         eval_env.seed(EVAL_SEED + task_index)
         evaluation = EvalCallback(eval_env, n_eval_episodes=1, eval_freq=eval_freq, log_path=str(task_dir), verbose=0)
-        model.learn(n_timesteps, callback=[evaluation, *callbacks], progress_bar=progress)
+        model.learn(n_timesteps, callback=[NonFiniteGuardCallback(), evaluation, *callbacks], progress_bar=progress)
         result = {
             "timesteps": np.asarray(evaluation.evaluations_timesteps),
             "returns": np.asarray(evaluation.evaluations_results, dtype=float),
             "lengths": np.asarray(evaluation.evaluations_length, dtype=np.int64),
         }
-    model.save(task_dir / "model.zip")
-    np.savez(task_dir / RESULT_FILE, **result)
+    save_model(model, task_dir / "model.zip")
+    savez_atomically(task_dir / RESULT_FILE, **result)
     train_env.close()
     eval_env.close()
     return result
@@ -149,7 +152,7 @@ def train_sac_baseline(
     results = []
     for index, task in enumerate(tasks):
         task_dir = run_dir / "tasks" / f"task_{index:02d}"
-        if (task_dir / RESULT_FILE).is_file():
+        if npz_is_complete(task_dir / RESULT_FILE, ("timesteps", "returns", "lengths")):
             with np.load(task_dir / RESULT_FILE) as saved:
                 results.append({key: saved[key] for key in saved.files})
             continue
@@ -186,7 +189,7 @@ def write_evaluations(run_dir: pathlib.Path, results: list[dict[str, np.ndarray]
             raise ValueError(f"Task {index} was evaluated at steps {result['timesteps']}, task 0 at {timesteps}.")
     task_returns = np.stack([result["returns"] for result in results], axis=1)
     task_lengths = np.stack([result["lengths"] for result in results], axis=1)
-    np.savez(
+    savez_atomically(
         run_dir / "evaluations.npz",
         timesteps=timesteps,
         results=task_returns.reshape(len(timesteps), -1),

@@ -24,6 +24,7 @@ from torch.nn import functional as F
 from sb3_pearl.buffers import MultiTaskReplayBuffer
 from sb3_pearl.callbacks import PhaseClock, iteration_callbacks
 from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
+from sb3_pearl.guards import LossWatch, check_finite_transitions
 from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
 from sb3_pearl.pearl.precision import PRECISIONS, choose_precision
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
@@ -373,6 +374,8 @@ class PEARL(OffPolicyAlgorithm):
         for env_index, task_index in enumerate(task_indices):
             self.env.env_method("set_task", self.train_tasks[task_index], indices=[env_index])
         obs = self.env.reset()
+        tasks = [self.train_tasks[task_index] for task_index in task_indices]
+        check_finite_transitions({"reset observation": obs[:n_active]}, tasks, self.num_timesteps)
         self.policy.set_training_mode(False)
         z = th.zeros(self.env.num_envs, self.latent_dim, device=self.device)
         z[:n_active] = self._draw_z(task_indices, use_posterior)
@@ -381,6 +384,7 @@ class PEARL(OffPolicyAlgorithm):
                 obs_tensor = th.as_tensor(obs, device=self.device)
                 scaled_action = self.actor(self.policy.flatten_obs(obs_tensor), z).cpu().numpy()
             new_obs, rewards, dones, infos = self.env.step(self.policy.unscale_action(scaled_action))
+            self._check_step(rewards[:n_active], new_obs[:n_active], dones[:n_active], infos, tasks)
             self.num_timesteps += n_active
             callback.update_locals(locals())
             if not callback.on_step():
@@ -407,6 +411,20 @@ class PEARL(OffPolicyAlgorithm):
                 z[th.as_tensor(finished, device=self.device)] = self._draw_z(task_indices[finished], use_posterior)
         self._last_obs = obs
         return True
+
+    def _check_step(
+        self, rewards: np.ndarray, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict], tasks: list[Any]
+    ) -> None:
+        """Stop (:class:`~sb3_pearl.guards.NonFiniteError`) before a NaN or infinite reward or observation
+        (terminal observations included) of the active sub-envs enters the buffer."""
+        arrays = {"reward": rewards, "observation": new_obs}
+        finished = np.flatnonzero(dones)
+        if finished.size:
+            terminal = np.stack([infos[index]["terminal_observation"] for index in finished])
+            if not np.isfinite(terminal).all():
+                arrays["terminal observation"] = np.array(new_obs, copy=True)
+                arrays["terminal observation"][finished] = terminal
+        check_finite_transitions(arrays, tasks, self.num_timesteps)
 
     def _collect_round(self, callback: BaseCallback, task_indices: np.ndarray) -> bool:
         """One iteration's collection on distinct tasks side by side: prior and posterior steps, then
@@ -530,8 +548,11 @@ class PEARL(OffPolicyAlgorithm):
         kl_per_dim = th.zeros(self.latent_dim, device=self.device)
         variance_per_dim = th.zeros(self.latent_dim, device=self.device)
         critic_parameters = list(self.critic.parameters())
+        losses = LossWatch(("critic loss", "KL term", "actor loss", "entropy coefficient loss"), self.device)
+        first_update = self._n_updates
+        no_loss = th.zeros((), device=self.device)  # stands in for the entropy loss of a fixed coefficient
 
-        for _ in range(gradient_steps):
+        for step in range(gradient_steps):
             tasks = np.random.choice(self.n_train_tasks, self.meta_batch_size, replace=False)
             context = self.replay_buffer.sample_context(tasks, self.context_batch_size)
             batch = self.replay_buffer.sample(tasks, batch_size)
@@ -594,12 +615,14 @@ class PEARL(OffPolicyAlgorithm):
             if self._n_updates % self.target_update_interval == 0:
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
 
+            losses.update(step, (critic_loss, kl_term, actor_loss, no_loss if ent_coef_loss is None else ent_coef_loss))
             totals["critic"] += critic_loss.detach()
             totals["actor"] += actor_loss.detach()
             totals["ent_coef"] += ent_coef.detach().squeeze()
             kl_per_dim += kl.detach().mean(dim=0)
             variance_per_dim += variance.detach().mean(dim=0)
 
+        losses.check(first_update, self.num_timesteps)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_loss", (totals["critic"] / gradient_steps).item())
         self.logger.record("train/actor_loss", (totals["actor"] / gradient_steps).item())
@@ -715,6 +738,12 @@ class PEARL(OffPolicyAlgorithm):
             obs_tensor = self.policy.flatten_obs(th.as_tensor(obs, device=self.device))
             scaled_action = self.act(obs_tensor, z, deterministic=False, generators=generators)
             new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_action.cpu().numpy()))
+            check_finite_transitions(
+                {"reward": rewards, "observation": new_obs},
+                lambda: env.env_method("get_task"),
+                step,
+                source="the meta-test env (the count is the exploration step)",
+            )
             rewards_tensor = th.as_tensor(rewards, dtype=th.float32, device=self.device).unsqueeze(-1)
             parts = [obs_tensor, scaled_action, rewards_tensor]
             finished = np.flatnonzero(dones)

@@ -56,8 +56,8 @@ def train_rl2(
         make_model=lambda: RL2(env=make_env(), seed=seed, device=device, verbose=verbose, **hyperparams),
         load_model=lambda path: RL2.load(path, env=make_env(), device=device),
         evaluation=evaluation,
-        make_saver=lambda rng_states: StepCheckpointCallback(
-            run_dir / CHECKPOINT_DIR, save_freq, rng_states, at="rollout_end"
+        make_saver=lambda rng_states, run_files: StepCheckpointCallback(
+            run_dir / CHECKPOINT_DIR, save_freq, rng_states, at="rollout_end", run_files=run_files
         ),
         n_timesteps=n_timesteps,
         resume=resume,
