@@ -45,8 +45,8 @@ class PointRobotEnv(gym.Env):
         render_mode: str | None = None,
     ):
         for name, value in (("max_step", max_step), ("start_range", start_range), ("goal_range", goal_range)):
-            if not value > 0:
-                raise ValueError(f"{name} must be > 0, got {value}.")
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value}.")
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.max_step = float(max_step)
         self.start_range = float(start_range)

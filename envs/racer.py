@@ -100,8 +100,8 @@ class RacerEnv(gym.Env):
         render_mode: str | None = None,
     ):
         for name, value in (("speed", speed), ("turn_rate", turn_rate), ("position_rbf_std", position_rbf_std)):
-            if not value > 0:
-                raise ValueError(f"{name} must be > 0, got {value}.")
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value}.")
         for name, value in (("max_components", max_components), ("grid_size", grid_size)):
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value}.")

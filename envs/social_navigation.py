@@ -263,8 +263,8 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
             "collision_distance": collision_distance,
         }
         for name, value in positive.items():
-            if not value > 0:
-                raise ValueError(f"{name} must be > 0, got {value}.")
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value}.")
         for name, value in non_negative.items():
             if not value >= 0:
                 raise ValueError(f"{name} must be >= 0, got {value}.")

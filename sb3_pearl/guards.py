@@ -74,9 +74,11 @@ class LossWatch:
         first_bad = self.first_bad.tolist()
         bad = [(step, name) for step, name in zip(first_bad, self.names, strict=True) if step >= 0]
         if bad:
-            step, name = min(bad)
+            step = min(step for step, _ in bad)
+            found = [name for bad_step, name in bad if bad_step == step]
+            names = found[0] if len(found) == 1 else ", the ".join(found[:-1]) + " and the " + found[-1]
             raise NonFiniteError(
-                f"The {name} became non-finite at gradient step {first_update + step} (timestep {timestep}); "
+                f"The {names} became non-finite at gradient step {first_update + step} (timestep {timestep}); "
                 "training stopped, and no model was saved from this iteration on. Usual causes: rewards "
                 "too large for reward_scale (the critic targets overflow), a learning rate too high, or "
                 "non-finite values from the env."

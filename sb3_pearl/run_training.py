@@ -103,7 +103,10 @@ def train_in_run_folder(
             reset_num_timesteps=checkpoint is None,
         )
     save_model(model, run_dir / MODEL_FILE)
-    shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
+    for leftover in (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.partial", f"{CHECKPOINT_DIR}.previous"):
+        shutil.rmtree(run_dir / leftover, ignore_errors=True)
+    for stale in run_dir.glob(".*.partial*"):  # what a kill during a write left; its file was written again
+        stale.unlink()
     return model
 
 
