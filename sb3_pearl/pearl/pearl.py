@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import pathlib
-import warnings
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -265,6 +264,11 @@ class PEARL(OffPolicyAlgorithm):
             raise TypeError(f"PEARL needs a Box observation space, got {observation_space}.")
 
     @property
+    def steps_per_iteration(self) -> int:
+        """Environment steps one iteration collects (over its ``n_tasks_per_iteration`` tasks)."""
+        return self.n_tasks_per_iteration * (self.n_prior_steps + self.n_posterior_steps + self.n_extra_posterior_steps)
+
+    @property
     def context_dim(self) -> int:
         """Features of one context transition (s, a, r[, s'])."""
         obs_dim = int(np.prod(self.observation_space.shape))
@@ -464,16 +468,19 @@ class PEARL(OffPolicyAlgorithm):
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        callback.on_training_start(locals(), globals())
         assert self.env is not None, "Set an environment (model.set_env) before calling learn()."
         empty_tasks = np.flatnonzero(self.replay_buffer.sizes() == 0)
         initial_steps = len(empty_tasks) * self.n_initial_steps
         if self.num_timesteps + initial_steps >= total_timesteps:
-            warnings.warn(
-                f"total_timesteps={total_timesteps} is used up by the initial collection ({initial_steps} steps: "
-                f"n_initial_steps={self.n_initial_steps} on {len(empty_tasks)} tasks), so no gradient step will run.",
-                stacklevel=2,
+            needed = initial_steps + self.steps_per_iteration
+            raise ValueError(
+                f"learn({total_timesteps - self.num_timesteps}) would end within the initial collection "
+                f"({initial_steps} steps: n_initial_steps={self.n_initial_steps} on {len(empty_tasks)} training "
+                f"tasks without data), before any gradient step. Ask for at least {needed} steps (the initial "
+                f"collection and one iteration of {self.steps_per_iteration}), or lower n_initial_steps or "
+                "n_train_tasks."
             )
+        callback.on_training_start(locals(), globals())
         width = self.env.num_envs
         clock = PhaseClock()
         keep_going = True
