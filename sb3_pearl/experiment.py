@@ -53,6 +53,15 @@ from sb3_pearl.run_training import EVALUATIONS_FILE, model_file_is_complete, npz
 from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
 from sb3_pearl.task_wrappers import TaskEncodingWrapper
 from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
+from sb3_pearl.validation import (
+    CONTEXT_POLICY_RULES,
+    MAML_PPO_RULES,
+    PEARL_RULES,
+    RL2_RULES,
+    SAC_RULES,
+    Rule,
+    check_arguments,
+)
 
 PEARL_ALGORITHMS = ("rbf_pearl", "rbf_pearl_fp", "pearl", "vanilla_pearl")
 SAC_ALGORITHMS = ("sac200", "sac")
@@ -65,6 +74,7 @@ HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parents[1] / "hyperparams"
 # what they observe); every other algorithm reads hyperparams/<algo>.yml.
 HYPERPARAMS_FILES = {"oracle_sac": "multitask_sac", "blind_sac": "multitask_sac"}
 CONFIG_FILE = "config.yml"
+DEVICES = ("auto", "cpu", "cuda")
 # Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
 SET_BY_TRAIN_PY = {
     "env": "the env comes from --env",
@@ -232,6 +242,11 @@ def resolve_config(
     """
     check_algo(algo)
     check_env_id(env_id)
+    positive_int("n_explore_steps", n_explore_steps)
+    if device not in DEVICES:
+        raise ConfigError(f"Unknown device {device!r}; allowed: {', '.join(DEVICES)}.")
+    if device.startswith("cuda") and not th.cuda.is_available():
+        raise ConfigError(f"--device {device}: this machine has no CUDA device torch can use; use cpu or auto.")
     for estimate in (eval_posterior, *eval_also):
         if estimate not in POSTERIOR_ESTIMATES:
             raise ConfigError(f"Unknown posterior {estimate!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
@@ -339,10 +354,12 @@ def check_constructible(config: RunConfig) -> None:
     reports every bad value before anything starts.
     """
     kwargs = constructor_kwargs(config)
-    env = config.make_env()
+    check_hyperparameter_values(config)
+    env = make_checked_env(config)
     try:
         if config.algo in PEARL_ALGORITHMS:
-            PEARL(env=env, _init_setup_model=False, **kwargs)
+            # Built whole (networks included, small), so that a bad policy argument fails here.
+            PEARL(env=DummyVecEnv([lambda: env]), **kwargs)
         elif config.algo in ON_POLICY_ALGORITHMS:
             algorithm_class(config.algo)(env=env, _init_setup_model=False, **kwargs)
         elif config.algo in MULTITASK_ALGORITHMS:
@@ -362,6 +379,56 @@ def check_constructible(config: RunConfig) -> None:
         raise ConfigError(f"{config.algo} rejects the hyperparameters for {config.env_id}: {error}") from error
     finally:
         env.close()
+
+
+def hyperparameter_rules(algo: str) -> dict[str, Rule]:
+    """The value rules of ``algo``'s constructor arguments (:mod:`sb3_pearl.validation`)."""
+    if algo in PEARL_ALGORITHMS:
+        return PEARL_RULES
+    return {"rl2": RL2_RULES, "maml_ppo": MAML_PPO_RULES}.get(algo, SAC_RULES)
+
+
+def check_hyperparameter_values(config: RunConfig) -> None:
+    """Raise a :class:`ConfigError` naming every hyperparameter (``policy_kwargs`` of PEARL included) whose
+    type or range is wrong, with the allowed values."""
+    hyperparams = {key: value for key, value in config.hyperparams.items() if key not in ("policy", "policy_kwargs")}
+    try:
+        check_arguments(
+            hyperparams,
+            hyperparameter_rules(config.algo),
+            defaults=constructor_defaults(config.algo),
+            source=f"the hyperparameters of {config.algo}",
+        )
+        if config.algo in PEARL_ALGORITHMS:
+            check_arguments(
+                config.hyperparams["policy_kwargs"], CONTEXT_POLICY_RULES, source=f"policy_kwargs of {config.algo}"
+            )
+    except ValueError as error:
+        raise ConfigError(str(error)) from error
+
+
+def make_checked_env(config: RunConfig) -> gym.Env:
+    """The run's env, or a :class:`ConfigError` naming the ``env_kwargs`` the env refuses."""
+    allowed = env_arguments(config.env_id)
+    if allowed is not None:
+        check_keys(config.env_kwargs, allowed, f"env_kwargs of {config.env_id}")
+    try:
+        return config.make_env()
+    except (TypeError, ValueError, AssertionError) as error:
+        raise ConfigError(f"{config.env_id} refuses env_kwargs {config.env_kwargs}: {error}") from error
+
+
+def env_arguments(env_id: str) -> list[str] | None:
+    """The keyword arguments the env's constructor takes (None if it takes any, or cannot be inspected)."""
+    entry_point = gym.spec(env_id).entry_point
+    try:
+        creator = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+        parameters = inspect.signature(creator).parameters.values()
+    except (ValueError, TypeError, ImportError, AttributeError):
+        return None
+    if any(parameter.kind is inspect.Parameter.VAR_KEYWORD for parameter in parameters):
+        return None
+    return [parameter.name for parameter in parameters if parameter.name != "self"]
 
 
 def positive_int(name: str, value: Any) -> None:

@@ -38,7 +38,10 @@ def read_hyperparams_file(path: str | pathlib.Path) -> dict[str, Any]:
     if not path.is_file():
         raise ConfigError(f"Hyperparameter file {path} does not exist.")
     with path.open() as file:
-        content = yaml.safe_load(file) or {}
+        try:
+            content = yaml.safe_load(file) or {}
+        except yaml.YAMLError as error:
+            raise ConfigError(f"{path} is not valid YAML: {error}") from error
     if not isinstance(content, dict):
         raise ConfigError(f"{path} must map env ids to hyperparameters, it holds a {type(content).__name__}.")
     for key, entry in content.items():

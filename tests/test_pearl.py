@@ -105,11 +105,13 @@ def test_evaluate_meta_and_callback_write_evaluations(point_env, tmp_path):
     np.testing.assert_array_equal(returns, again)
 
 
-def test_learn_warns_when_the_budget_only_covers_initial_collection(point_env):
+def test_learn_refuses_a_budget_that_only_covers_the_initial_collection(point_env):
     model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
-    with pytest.warns(UserWarning, match="no gradient step"):
-        model.learn(total_timesteps=100)
-    assert model._n_updates == 0
+    with pytest.raises(ValueError, match=r"initial collection \(160 steps.*Ask for at least 240 steps"):
+        model.learn(total_timesteps=160)
+    assert model.num_timesteps == 0 and model._n_updates == 0
+    model.learn(total_timesteps=240)
+    assert model._n_updates == 4
 
 
 def test_determinism_same_seed_same_parameters(point_env):
@@ -152,7 +154,7 @@ def test_sizes_below_one_are_errors(point_env, name):
 
 
 def test_n_rbf_below_one_is_an_error(point_env):
-    with pytest.raises(ValueError, match="n_rbf must be >= 1"):
+    with pytest.raises(ValueError, match="n_rbf must be an integer >= 1, got 0"):
         PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"n_rbf": 0}))
 
 
@@ -167,7 +169,7 @@ def test_meta_batch_larger_than_train_tasks_is_an_error(point_env):
 
 
 def test_unknown_posterior_and_latent_transform_are_errors(point_env):
-    with pytest.raises(ValueError, match="allowed: identity, mlp, rbf"):
+    with pytest.raises(ValueError, match="latent_transform must be one of 'identity', 'rbf', 'mlp', got"):
         PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"latent_transform": "rbff"}))
     model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
     with pytest.raises(ValueError, match="allowed: mean, product"):
@@ -203,7 +205,7 @@ def test_bf16_forward_passes_match_fp32_closely(point_env):
 
 
 def test_unknown_precision_is_an_error(point_env):
-    with pytest.raises(ValueError, match="allowed: auto, fp32, bf16"):
+    with pytest.raises(ValueError, match="precision must be one of 'auto', 'fp32', 'bf16', got 'fp16'"):
         PEARL("ContextPolicy", point_env, precision="fp16", **tiny_pearl_kwargs())
 
 
@@ -242,7 +244,7 @@ def test_kl_mean_over_tasks_is_the_sum_with_lambda_divided_by_the_meta_batch(poi
     averaged = trained(kl_lambda=0.5 * 2, kl_reduction="mean")  # meta_batch_size 2
     for a, b in zip(summed.policy.parameters(), averaged.policy.parameters(), strict=True):
         th.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
-    with pytest.raises(ValueError, match="allowed: sum, mean"):
+    with pytest.raises(ValueError, match="kl_reduction must be one of 'sum', 'mean', got 'max'"):
         PEARL("ContextPolicy", point_env, kl_reduction="max", **tiny_pearl_kwargs())
 
 

@@ -25,12 +25,12 @@ from sb3_pearl.callbacks import PhaseClock, iteration_callbacks
 from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
 from sb3_pearl.guards import LossWatch, check_finite_transitions
 from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
-from sb3_pearl.pearl.precision import PRECISIONS, choose_precision
+from sb3_pearl.pearl.precision import choose_precision
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
+from sb3_pearl.validation import PEARL_RULES, check_arguments
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
 POSTERIOR_ESTIMATES = ("mean", "product", "sample", "online")
-KL_REDUCTIONS = ("sum", "mean")
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -154,31 +154,10 @@ class PEARL(OffPolicyAlgorithm):
         _init_setup_model: bool = True,
     ):
         self._check_policy_name(policy)
-        if kl_reduction not in KL_REDUCTIONS:
-            raise ValueError(f"Unknown kl_reduction {kl_reduction!r}; allowed: {', '.join(KL_REDUCTIONS)}.")
-        if precision not in PRECISIONS:
-            raise ValueError(f"Unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}.")
-        for name, value in (
-            ("latent_dim", latent_dim),
-            ("meta_batch_size", meta_batch_size),
-            ("batch_size", batch_size),
-            ("context_batch_size", context_batch_size),
-            ("n_train_tasks", n_train_tasks),
-            ("target_update_interval", target_update_interval),
-        ):
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
-        for name, value in (
-            ("n_test_tasks", n_test_tasks),
-            ("n_initial_steps", n_initial_steps),
-            ("n_tasks_per_iteration", n_tasks_per_iteration),
-            ("n_prior_steps", n_prior_steps),
-            ("n_posterior_steps", n_posterior_steps),
-            ("n_extra_posterior_steps", n_extra_posterior_steps),
-            ("gradient_steps", gradient_steps),
-        ):
-            if int(value) != value or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}.")
+        arguments = dict(locals())
+        check_arguments(
+            {name: arguments[name] for name in PEARL_RULES if name in arguments}, PEARL_RULES, source="PEARL"
+        )
         if meta_batch_size > n_train_tasks:
             raise ValueError(
                 f"meta_batch_size ({meta_batch_size}) exceeds n_train_tasks ({n_train_tasks}): the meta-batch's "

@@ -23,6 +23,7 @@ from torch.nn import functional as F
 
 from sb3_pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF, DEFAULT_RBF_RANGE, make_latent_transform
+from sb3_pearl.validation import CONTEXT_POLICY_RULES, PEARL_RULES, check_arguments
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 DEFAULT_NET_ARCH = (300, 300, 300)
@@ -212,10 +213,20 @@ class ContextPolicy(BasePolicy):
             optimizer_kwargs=optimizer_kwargs,
             squash_output=True,
         )
-        if latent_dim < 1:
-            raise ValueError(f"latent_dim must be >= 1, got {latent_dim}.")
-        if n_critics < 1:
-            raise ValueError(f"n_critics must be >= 1, got {n_critics}.")
+        check_arguments(
+            {
+                "latent_dim": latent_dim,
+                "net_arch": net_arch,
+                "encoder_net_arch": encoder_net_arch,
+                "latent_transform": latent_transform,
+                "n_rbf": n_rbf,
+                "rbf_trainable": rbf_trainable,
+                "rbf_range": rbf_range,
+                "n_critics": n_critics,
+            },
+            {**CONTEXT_POLICY_RULES, "latent_dim": PEARL_RULES["latent_dim"]},
+            source="policy_kwargs",
+        )
         self.latent_dim = latent_dim
         self.context_dim = context_dim
         self.net_arch = list(DEFAULT_NET_ARCH if net_arch is None else net_arch)
