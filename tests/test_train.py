@@ -446,7 +446,45 @@ def test_a_config_from_before_a_new_argument_is_the_same_run():
         (["--algo", "pearl", "--env", "Pendulum-v1", "-n", "10"], "does not implement the task protocol"),
         (["--algo", "pearl"], "--algo and --env are required"),
         (["--algo", "sac200", "--env", ENV_ID, "--precision", "bf16"], "Unknown key(s) 'precision'"),
-        (["--resume", "somewhere", "--algo", "pearl"], "do not combine it with --algo"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "latent_dim:3.0"],
+            "latent_dim must be an integer >= 1, got 3.0",
+        ),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "latent_dim:true"],
+            "latent_dim must be an integer >= 1, got True",
+        ),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "latent_dim:"],
+            "latent_dim must be an integer >= 1, got None",
+        ),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "learning_rate:abc"],
+            "learning_rate must be a finite number > 0 or a schedule, got 'abc'",
+        ),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "policy_kwargs.n_rbf:abc"], "n_rbf must be an integer >= 1"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "kl_lambda:abc"], "kl_lambda must be a finite number >= 0"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "kl_lambda:-1"], "kl_lambda must be a finite number >= 0"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "kl_lambda:.nan"], "kl_lambda must be a finite number >= 0"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "gamma:1.5"], "gamma must be a finite number >= 0 and <= 1"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "tau:-1"], "tau must be a finite number >= 0 and <= 1"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "ent_coef:-0.1"], "ent_coef must be a finite number >= 0,"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "ent_coef:autox"], "'auto_<initial value > 0>'"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "reward_scale:-5"],
+            "reward_scale must be a finite number > 0",
+        ),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "n_test_tasks:0"], "n_test_tasks must be an integer >= 1"),
+        (["--algo", "sac", "--env", ENV_ID, "-params", "gamma:1.5"], "gamma must be a finite number >= 0 and <= 1"),
+        (["--algo", "rl2", "--env", ENV_ID, "-params", "gae_lambda:2"], "gae_lambda must be a finite number >= 0"),
+        (["--algo", "maml_ppo", "--env", ENV_ID, "-params", "inner_lr:0"], "inner_lr must be a finite number > 0"),
+        (["--algo", "pearl", "--env", ENV_ID, "-params", "env_kwargs.foo:1"], "Unknown key(s) 'foo' in env_kwargs"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "env_kwargs.max_step:.inf"],
+            "max_step must be a finite number > 0, got inf",
+        ),
+        (["--algo", "pearl", "--env", ENV_ID, "--n-explore-steps", "0"], "n_explore_steps must be an integer >= 1"),
+        (["--resume", "somewhere", "--algo", "pearl"], "somewhere is not a run folder"),
         (["--resume", "no/such/run"], "is not a run folder"),
         (["--algo", "pearl", "--env", ENV_ID, "-c", "missing.yml"], "missing.yml does not exist"),
     ],
@@ -457,6 +495,44 @@ def test_bad_input_exits_with_a_message(tmp_path, capsys, argv, message):
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
     assert not any(tmp_path.iterdir()), "no run folder for bad input"
+
+
+def test_a_malformed_conf_file_is_refused(tmp_path, capsys):
+    conf = tmp_path / "bad.yml"
+    conf.write_text("default:\n  latent_dim: [1,\n")
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--algo", "pearl", "--env", ENV_ID, "-c", str(conf), "-f", str(tmp_path / "logs")])
+    assert exit_info.value.code == 2 and "bad.yml is not valid YAML" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.skipif(th.cuda.is_available(), reason="needs a machine without CUDA")
+def test_device_cuda_without_cuda_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--algo", "pearl", "--env", ENV_ID, "--device", "cuda", "-f", str(tmp_path)])
+    assert exit_info.value.code == 2 and "has no CUDA device" in capsys.readouterr().err
+
+
+def test_resume_refuses_options_that_differ_from_the_run(tmp_path, capsys):
+    config = tiny_config("rbf_pearl", save_freq=1)
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterIteration(1)])
+    killed = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    argv = ["--resume", str(killed), "--seed", "7", "--scale", "paper", "--eval-posterior", "product"]
+    with pytest.raises(SystemExit) as exit_info:
+        train.main([*argv, "-params", "kl_lambda:1"])
+    error = capsys.readouterr().err
+    assert exit_info.value.code == 2
+    for shown in (
+        "--seed 7 (the run has 0)",
+        "--scale paper (the run has 'cpu')",
+        "--eval-posterior product",
+        "-params",
+    ):
+        assert shown in error, shown
+    # Options equal to the run's settings, and how-to-train options, are fine.
+    assert train.main(["--resume", str(killed), "--seed", "0", "--n-explore-steps", "20", "-v", "0"]) == 0
+    assert PEARL.load(killed / "model.zip").num_timesteps == config.n_timesteps
 
 
 def test_precision_flag_reaches_pearl(tmp_path):
