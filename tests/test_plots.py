@@ -515,3 +515,44 @@ def test_compute_table_adds_each_phases_share_where_runs_logged_it(logdir):
     rows = table_rows(plots.compute_table(logdir, envs=[POINT]))
     assert rows["RBF-PEARL"] == ["2.5 (2-2) min, 3 runs; collect 10 %, train 80 %, eval 10 %"]
     assert rows["PEARL"] == ["3.0 (3-3) min, 2 runs"], "no split where none was logged"
+
+
+def edit_config(run_dir: Path, **changes) -> None:
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    config.update(changes)
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+
+
+@pytest.mark.parametrize(
+    ("spoil", "message"),
+    [
+        (lambda run: edit_config(run, seed=1), r"seed 1 appears 2 times \(rbf_pearl/SocialRL-Racer-v0_1, "),
+        (lambda run: edit_config(run, n_timesteps=1000), r"_2 is unfinished \(last evaluation at 300 of 1000 steps\)"),
+        (
+            lambda run: edit_config(run, hyperparams={"kl_lambda": 1.0}),
+            r"_2 differs from rbf_pearl/SocialRL-Racer-v0_1 in hyperparams.kl_lambda \(None vs 1.0\)",
+        ),
+        (
+            lambda run: write_run(run.parent.parent, "rbf_pearl", RACER, 2, np.full((3, N_TASKS), np.nan), META_STEPS),
+            r"_2 has non-finite meta-test returns",
+        ),
+    ],
+)
+def test_table_and_curves_refuse_runs_that_are_not_seeds_of_one_experiment(logdir, capsys, spoil, message):
+    spoil(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_2")
+    with pytest.raises(PlotError, match=message):
+        plots.final_table(logdir, envs=[RACER])
+    with pytest.raises(PlotError, match="--allow-mixed"):
+        plots.curves_figure(logdir, RACER)
+    with pytest.warns(UserWarning, match=message):
+        plots.final_table(logdir, envs=[RACER], allow_mixed=True)
+    with pytest.raises(SystemExit):
+        plots.main(["table", str(logdir), "--envs", RACER])
+    assert "--allow-mixed" in capsys.readouterr().err
+
+
+def test_a_finished_run_and_default_valued_keys_pass_the_cell_check(logdir):
+    for number in (1, 2):
+        edit_config(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_{number}", n_timesteps=300)  # evaluated at the end
+    edit_config(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_1", hyperparams={"freeze_encoder": False})
+    assert "Racer" in plots.final_table(logdir, envs=[RACER])

@@ -24,6 +24,12 @@ POSTERIOR_HELP = (
 )
 
 
+ALLOW_MIXED_HELP = (
+    "average a cell's runs even if seeds repeat, runs are unfinished, settings differ or scores are "
+    "non-finite (a warning names them; by default such a cell is an error)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m sb3_pearl.plots`` command line, one subcommand per figure or table."""
     description = (
@@ -44,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     curves.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     curves.add_argument("--algos", nargs="+", help="algorithm folders to draw (default: all but sac)")
     curves.add_argument("--posterior", help=POSTERIOR_HELP)
+    curves.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
     sac = add("sac", "per-task SAC learning curve vs the PEARL variants' final returns")
     sac.add_argument("logdir")
     sac.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
@@ -52,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
     table.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples of the IQM CI")
     table.add_argument("--paper", action="store_true", help="add the paper's number to each cell that has one")
+    table.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
     table.add_argument(
         "--last",
         type=int,
@@ -111,7 +119,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if getattr(args, "last", 1) < 1:
         raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
     if args.command == "curves":
-        return curves_figure(args.logdir, args.env, args.algos, args.posterior)
+        return curves_figure(args.logdir, args.env, args.algos, args.posterior, args.allow_mixed)
     if args.command == "sac":
         return sac_figure(args.logdir, args.env)
     if args.command == "table":
@@ -125,6 +133,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
             last=args.last,
             posterior=args.posterior,
             json_path=args.json,
+            allow_mixed=args.allow_mixed,
         )
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)

@@ -23,6 +23,7 @@ from sb3_pearl.plots.runs import (
     PlotError,
     algo_colour,
     algo_name,
+    check_cells,
     describe_available,
     env_name,
     explore_steps,
@@ -71,14 +72,21 @@ def draw_level(axis: Axes, algo: str, label: str, runs: Sequence[Evaluations]) -
 
 
 def curves_figure(
-    logdir: str | Path, env_id: str, algos: Sequence[str] | None = None, posterior: str | None = None
+    logdir: str | Path,
+    env_id: str,
+    algos: Sequence[str] | None = None,
+    posterior: str | None = None,
+    allow_mixed: bool = False,
 ) -> Figure:
     """Meta-test return vs meta-training environment steps, one line per algorithm, SAC-200 as a level.
 
     The paper's main result figure: each line is the mean over seeds (band: std) of the mean return over
-    the meta-test tasks. ``sac`` (per-task SAC, another x axis) is left out; see :func:`sac_figure`.
+    the meta-test tasks. ``sac`` (per-task SAC, another x axis) is left out; see :func:`sac_figure`. Runs
+    that are not seeds of one experiment are refused unless ``allow_mixed`` (see
+    :func:`~sb3_pearl.plots.runs.check_cells`).
     """
     runs = load_env_runs(logdir, env_id, algos, posterior)
+    check_cells(runs, env_id, allow_mixed)
     runs = {algo: algo_runs for algo, algo_runs in runs.items() if algo not in PER_TASK_ALGOS}
     if not runs:
         raise PlotError(f"{logdir} has only per-task SAC runs of {env_id}; use the 'sac' subcommand for them.")

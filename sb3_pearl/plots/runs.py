@@ -21,7 +21,8 @@ import matplotlib
 import numpy as np
 import yaml
 
-from sb3_pearl.experiment import env_slug
+from sb3_pearl.experiment import ALGORITHMS, constructor_defaults, env_slug
+from sb3_pearl.hyperparams import plain
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -320,3 +321,98 @@ def load_run_model(run_dir: str | Path) -> tuple[PEARL, gym.Env, dict[str, Any]]
     except Exception as error:  # e.g. a SAC model.zip: SB3 fails deep inside with an unrelated message
         raise PlotError(f"{model_path} is not a PEARL model ({error}); latents and rbf need a PEARL run.") from error
     return model, env, config
+
+
+# -- what may be averaged as seeds ------------------------------------------------------------------------
+# config.yml entries that tell runs of one cell apart without making them different experiments.
+NOT_THE_EXPERIMENT = ("seed", "device", "command", "versions", "resolved")
+
+
+def run_identity(run_dir: Path) -> dict[str, Any]:
+    """What a run's config.yml says about the experiment: every setting but the seed and where it ran,
+    with ``precision: auto`` replaced by what it resolved to (an fp32 run is an fp32 run however asked)
+    and hyperparameters at their constructor defaults left out."""
+    config = load_config(run_dir)
+    identity = {key: value for key, value in config.items() if key not in NOT_THE_EXPERIMENT}
+    resolved = (config.get("resolved") or {}).get("precision")
+    hyperparams = dict(identity.get("hyperparams") or {})
+    if resolved is not None and hyperparams.get("precision") == "auto":
+        hyperparams["precision"] = resolved
+    # A hyperparameter at its constructor default is the same whether or not config.yml lists it (a run
+    # written before the argument existed does not).
+    algo = config.get("algo")
+    if algo in ALGORITHMS:
+        defaults = plain(constructor_defaults(algo))
+        hyperparams = {
+            key: value for key, value in hyperparams.items() if key not in defaults or value != defaults[key]
+        }
+    identity["hyperparams"] = hyperparams
+    # Seeds of a frozen-encoder experiment each copy their own source run; what matters is that they do.
+    identity["frozen_encoder"] = identity.get("frozen_encoder") is not None
+    return identity
+
+
+def is_unfinished(run: Evaluations, config: dict[str, Any]) -> bool:
+    """Whether the run's last evaluation lies more than one evaluation interval before its step budget."""
+    budget = config.get("n_timesteps")
+    if budget is None:
+        return False
+    last = float(run.timesteps[-1])
+    interval = float(np.diff(run.timesteps)[-1]) if len(run.timesteps) > 1 else last
+    return last + interval < float(budget)
+
+
+def cell_problems(algo: str, runs: Sequence[Evaluations]) -> list[str]:
+    """Why the runs of one table cell (one algorithm on one env) should not be averaged as seeds:
+    duplicate seeds, unfinished runs, runs of other settings, non-finite scores."""
+    problems: list[str] = []
+    configs = {run.path: load_config(run.path) if (run.path / "config.yml").is_file() else {} for run in runs}
+    by_seed: dict[Any, list[str]] = {}
+    for run in runs:
+        if "seed" in configs[run.path]:
+            by_seed.setdefault(configs[run.path]["seed"], []).append(run_label(run.path))
+    for seed, labels in by_seed.items():
+        if len(labels) > 1:
+            problems.append(f"seed {seed} appears {len(labels)} times ({', '.join(labels)})")
+    for run in runs:
+        if is_unfinished(run, configs[run.path]):
+            problems.append(
+                f"{run_label(run.path)} is unfinished (last evaluation at {int(run.timesteps[-1])} of "
+                f"{configs[run.path]['n_timesteps']} steps)"
+            )
+        if not np.all(np.isfinite(run.returns)):
+            problems.append(f"{run_label(run.path)} has non-finite meta-test returns")
+    identities = {run.path: run_identity(run.path) for run in runs if configs[run.path]}
+    if identities:
+        reference_path, reference = next(iter(identities.items()))
+        for path, identity in identities.items():
+            differing = settings_that_differ(reference, identity)
+            if differing:
+                problems.append(f"{run_label(path)} differs from {run_label(reference_path)} in {', '.join(differing)}")
+    return [f"{algo_name(algo)}: {problem}" for problem in problems]
+
+
+def settings_that_differ(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
+    """The dotted keys whose values differ between two nested settings mappings."""
+    differing = []
+    for key in sorted(set(a) | set(b), key=str):
+        left, right = a.get(key), b.get(key)
+        if isinstance(left, dict) and isinstance(right, dict):
+            differing += settings_that_differ(left, right, f"{prefix}{key}.")
+        elif left != right:
+            differing.append(f"{prefix}{key} ({left!r} vs {right!r})")
+    return differing
+
+
+def check_cells(runs: dict[str, list[Evaluations]], env_id: str, allow_mixed: bool = False) -> None:
+    """Refuse (:class:`PlotError`) to average the runs of a cell that :func:`cell_problems` objects to;
+    with ``allow_mixed`` warn instead."""
+    problems = [problem for algo, algo_runs in runs.items() for problem in cell_problems(algo, algo_runs)]
+    if not problems:
+        return
+    message = f"{env_name(env_id)}: " + "; ".join(problems)
+    if not allow_mixed:
+        raise PlotError(
+            f"{message}. Move those folders out of the log folder, or pass --allow-mixed to average anyway."
+        )
+    warnings.warn(message, stacklevel=2)

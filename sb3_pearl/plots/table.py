@@ -18,6 +18,7 @@ from sb3_pearl.plots.runs import (
     PlotError,
     algo_name,
     available_envs,
+    check_cells,
     describe_available,
     env_name,
     load_env_runs,
@@ -183,6 +184,7 @@ def final_table(
     last: int = 1,
     posterior: str | None = None,
     json_path: str | Path | None = None,
+    allow_mixed: bool = False,
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
@@ -193,14 +195,16 @@ def final_table(
     score is its mean over its last ``last`` meta-tests (:func:`final_scores`). ``posterior`` scores the
     PEARL runs with that meta-test z estimate (:func:`~sb3_pearl.plots.runs.load_evaluations`; None: each
     run's own). ``json_path`` also writes the same cells as JSON (:func:`cells_as_json`), for scripts.
+    A cell whose runs are not seeds of one experiment (duplicate seeds, unfinished runs, other settings,
+    non-finite scores) is refused, or with ``allow_mixed`` averaged with a warning
+    (:func:`~sb3_pearl.plots.runs.check_cells`).
     """
     env_ids = table_envs(logdir, envs)
-    columns = {
-        env_id: {
-            algo: final_scores(runs, last) for algo, runs in load_env_runs(logdir, env_id, posterior=posterior).items()
-        }
-        for env_id in env_ids
-    }
+    columns = {}
+    for env_id in env_ids:
+        runs = load_env_runs(logdir, env_id, posterior=posterior)
+        check_cells(runs, env_id, allow_mixed)
+        columns[env_id] = {algo: final_scores(algo_runs, last) for algo, algo_runs in runs.items()}
     intervals = {env_id: iqm_intervals(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
     if json_path is not None:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
