@@ -217,6 +217,46 @@ class MultiTaskReplayBuffer:
             parts.append(self._gather(self.observations, tasks, (slots + 1) % self.buffer_size))
         return th.cat(parts, dim=-1)
 
+    # -- storing as arrays (checkpoints, no pickle): only the written part of the rings ----------------
+    _BOOKKEEPING_ARRAYS = ("pos", "filled", "episode_open", "encoder_slots", "encoder_count", "slots_since_round_start")
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Everything the buffer holds, as arrays (the rings up to the most filled task's slot), for an
+        ``.npz`` that :meth:`load_state_arrays` reads back into a buffer built with the same arguments."""
+        used = int(self.filled.max()) if self.n_tasks else 0
+        arrays = {name: np.ascontiguousarray(getattr(self, name)[:, :used]) for name in self._RING_ARRAYS}
+        arrays.update({name: getattr(self, name) for name in self._BOOKKEEPING_ARRAYS})
+        arrays["layout"] = np.array(
+            [self.n_tasks, self.buffer_size, self.obs_dim, self.action_dim, self.encoder_capacity]
+        )
+        return arrays
+
+    def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Take over :meth:`state_arrays` of a buffer of the same layout (tasks, capacity, dims).
+
+        :raises ValueError: if the arrays come from a buffer of another layout, or are incomplete.
+        """
+        expected = {"layout", *self._RING_ARRAYS, *self._BOOKKEEPING_ARRAYS}
+        if set(arrays) != expected:
+            raise ValueError(f"A buffer's arrays are {sorted(expected)}; got {sorted(arrays)}.")
+        layout = [self.n_tasks, self.buffer_size, self.obs_dim, self.action_dim, self.encoder_capacity]
+        if arrays["layout"].tolist() != layout:
+            raise ValueError(
+                f"The stored buffer has (tasks, buffer_size, obs dim, action dim, encoder capacity) = "
+                f"{tuple(arrays['layout'].tolist())}, this model's {tuple(layout)}."
+            )
+        for name in self._RING_ARRAYS:
+            stored, ring = arrays[name], getattr(self, name)
+            if stored.shape[0] != ring.shape[0] or stored.shape[2:] != ring.shape[2:] or stored.dtype != ring.dtype:
+                raise ValueError(f"The stored {name} has shape {stored.shape} ({stored.dtype}); the ring {ring.shape}.")
+            ring[:, : stored.shape[1]] = stored
+            ring[:, stored.shape[1] :] = 0
+        for name in self._BOOKKEEPING_ARRAYS:
+            current = getattr(self, name)
+            if arrays[name].shape != current.shape:
+                raise ValueError(f"The stored {name} has shape {arrays[name].shape}, this buffer's {current.shape}.")
+            setattr(self, name, arrays[name].astype(current.dtype))
+
     # -- pickling: only the written part of the rings --------------------------------------------------
     _RING_ARRAYS = ("observations", "actions", "rewards", "dones", "is_transition")
 

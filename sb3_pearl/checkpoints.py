@@ -6,7 +6,8 @@ episode end, RL2 at a rollout end; SB3 resets their env when learning restarts, 
 continue from the checkpoint without being step-for-step the uninterrupted run.) It holds the model zip
 (networks, optimizers, counters such as ``num_timesteps``, ``n_iterations`` and ``_n_updates``), the
 replay buffer and the states of every random generator that training draws from (Python, NumPy's global
-generator, torch, the training env's ``np_random``). Restoring the generators after ``learn()``'s own
+generator, torch, the training env's ``np_random``), all as data: the buffer as ``.npz`` arrays, the
+random states as JSON, so that resuming unpickles nothing. Restoring the generators after ``learn()``'s own
 setup makes a resumed run take the same steps as an uninterrupted one. Writes go to a temporary folder
 that replaces the previous checkpoint only when complete, so a kill during the write leaves the previous
 checkpoint intact. Each checkpoint also keeps copies of the run's logs (``evaluations.npz``,
@@ -15,8 +16,8 @@ checkpoint intact. Each checkpoint also keeps copies of the run's logs (``evalua
 
 from __future__ import annotations
 
+import json
 import pathlib
-import pickle
 import random
 import shutil
 from collections.abc import Sequence
@@ -31,11 +32,12 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_pearl.atomic_files import replaced_on_success
 from sb3_pearl.callbacks import IterationCallback
 from sb3_pearl.guards import check_finite_model
+from sb3_pearl.safe_storage import rng_states_from_plain, rng_states_to_plain, save_buffer, write_json
 
 CHECKPOINT_DIR = "checkpoint"
 MODEL_FILE = "model.zip"
-BUFFER_FILE = "replay_buffer.pkl"
-RNG_FILE = "rng_states.pkl"
+BUFFER_FILE = "replay_buffer.npz"  # arrays only (safe_storage.save_buffer): loading unpickles nothing
+RNG_FILE = "rng_states.json"
 
 
 def capture_rng_states(env: VecEnv | None) -> dict[str, Any]:
@@ -77,9 +79,8 @@ def save_checkpoint(model: BaseAlgorithm, folder: str | pathlib.Path, run_files:
     partial.mkdir(parents=True)
     model.save(partial / MODEL_FILE)
     if isinstance(model, OffPolicyAlgorithm):
-        model.save_replay_buffer(partial / BUFFER_FILE)
-    with (partial / RNG_FILE).open("wb") as file:
-        pickle.dump(capture_rng_states(model.get_env()), file)
+        save_buffer(model.replay_buffer, partial / BUFFER_FILE)
+    write_json(partial / RNG_FILE, rng_states_to_plain(capture_rng_states(model.get_env())))
     for path in run_files:
         if path.is_file():
             shutil.copy2(path, partial / path.name)
@@ -117,8 +118,7 @@ def restore_run_files(checkpoint: pathlib.Path, run_dir: pathlib.Path, names: Se
 
 def load_rng_states(folder: str | pathlib.Path) -> dict[str, Any]:
     """The random states stored in a checkpoint folder."""
-    with (pathlib.Path(folder) / RNG_FILE).open("rb") as file:
-        return pickle.load(file)
+    return rng_states_from_plain(json.loads((pathlib.Path(folder) / RNG_FILE).read_text()))
 
 
 class ResumableCheckpointCallback(IterationCallback):

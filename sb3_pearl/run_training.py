@@ -33,6 +33,7 @@ from sb3_pearl.checkpoints import (
 )
 from sb3_pearl.guards import NonFiniteGuardCallback
 from sb3_pearl.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
+from sb3_pearl.safe_storage import load_buffer
 
 EVALUATIONS_FILE = "evaluations.npz"
 # The logs a run appends to; each checkpoint keeps a copy, which a resume puts back.
@@ -74,7 +75,7 @@ def train_in_run_folder(
         if isinstance(model, OffPolicyAlgorithm):
             if not (checkpoint / BUFFER_FILE).is_file():
                 raise FileNotFoundError(f"The checkpoint {checkpoint} of an off-policy model has no {BUFFER_FILE}.")
-            model.load_replay_buffer(checkpoint / BUFFER_FILE)
+            load_buffer(model.replay_buffer, checkpoint / BUFFER_FILE)
         rng_states = load_rng_states(checkpoint)
         restore_run_files(checkpoint, run_dir, RUN_LOGS)
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import pathlib
+from collections import deque
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -26,6 +27,16 @@ from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_
 from sb3_pearl.guards import LossWatch, check_finite_transitions
 from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
 from sb3_pearl.pearl.precision import choose_precision
+from sb3_pearl.safe_storage import (
+    NotPlainData,
+    box_from_plain,
+    box_to_plain,
+    from_plain,
+    kwargs_from_plain,
+    kwargs_to_plain,
+    pickled_entries,
+    to_plain,
+)
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 from sb3_pearl.validation import PEARL_RULES, check_arguments
 
@@ -807,6 +818,108 @@ class PEARL(OffPolicyAlgorithm):
         self.encoder.load_state_dict(theirs)
 
     # -- saving -----------------------------------------------------------------------------------------
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Sequence[str] | None = None,
+        include: Sequence[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, plus a copy as plain data (``stored_as_data``) of everything SB3 would only keep
+        pickled, so that :meth:`load` can restore the model without unpickling (see :meth:`load`)."""
+        self.stored_as_data = self._plain_record()
+        super().save(path, exclude, include)
+
+    def _plain_record(self) -> dict[str, Any]:
+        """The spaces, the policy's name and arguments, the task sets and the episode statistics as data;
+        an entry that is not plain data (tasks that are objects of their own, say) is None."""
+
+        def plain_or_none(encode: Any, value: Any) -> Any:
+            try:
+                return encode(value)
+            except NotPlainData:
+                return None
+
+        policy_name = next((name for name, cls in self.policy_aliases.items() if cls is self.policy_class), None)
+        return {
+            "observation_space": box_to_plain(self.observation_space),  # type: ignore[arg-type]
+            "action_space": box_to_plain(self.action_space),  # type: ignore[arg-type]
+            "policy": policy_name,
+            "policy_kwargs": plain_or_none(kwargs_to_plain, self.policy_kwargs),
+            "tasks": plain_or_none(to_plain, {"train": self.train_tasks, "test": self.test_tasks}),
+            "ep_info_buffer": plain_or_none(to_plain, list(self.ep_info_buffer or [])),
+            "ep_success_buffer": plain_or_none(to_plain, list(self.ep_success_buffer or [])),
+        }
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfPEARL],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        safe: bool = True,
+        **kwargs: Any,
+    ) -> SelfPEARL:
+        """Load a model saved with :meth:`save`; ``kwargs`` replace saved attributes (``precision="auto"``
+        decides the precision again on this machine).
+
+        With ``safe=True`` (the default) nothing in the file is unpickled: the entries SB3 stores pickled
+        are rebuilt from the plain copy :meth:`save` adds, network weights are read with
+        ``torch.load(weights_only=True)``, and a file with any other pickled entry (or saved without the
+        plain copy, or whose tasks are not plain data) is refused with the entries named. ``safe=False``
+        is SB3's own loading, which unpickles them: only for files you trust, because a pickle can run
+        any code on this machine.
+        """
+        if safe:
+            if isinstance(path, io.BufferedIOBase):
+                raise ValueError("PEARL.load(safe=True) needs a path to the zip, not a file object.")
+            custom_objects = {
+                **cls._rebuilt_entries(pathlib.Path(path), custom_objects or {}),
+                **(custom_objects or {}),
+            }
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+
+    @classmethod
+    def _rebuilt_entries(cls, path: pathlib.Path, given: dict[str, Any]) -> dict[str, Any]:
+        """The replacements of a zip's pickled entries, from its plain record; refuses what cannot be rebuilt."""
+        if not path.is_file() and path.with_suffix(".zip").is_file():
+            path = path.with_suffix(".zip")
+        data, pickled = pickled_entries(path)
+        record = data.get("stored_as_data")
+        if not isinstance(record, dict):
+            raise ValueError(
+                f"{path} has no plain copy of its pickled entries ({', '.join(pickled)}): it was saved by an older "
+                "version or by SB3 itself. Load it with safe=False only if you trust the file (unpickling runs "
+                "code), then save it again."
+            )
+        rebuilt: dict[str, Any] = {
+            "lr_schedule": None,  # _setup_model rebuilds both from learning_rate and train_freq's value 1
+            "train_freq": 1,
+            "_last_obs": None,
+            "_last_episode_starts": None,
+            "observation_space": box_from_plain(record["observation_space"]),
+            "action_space": box_from_plain(record["action_space"]),
+        }
+        if record.get("policy") in cls.policy_aliases:
+            rebuilt["policy_class"] = cls.policy_aliases[record["policy"]]
+        if record.get("policy_kwargs") is not None:
+            rebuilt["policy_kwargs"] = kwargs_from_plain(record["policy_kwargs"])
+        if record.get("tasks") is not None:
+            tasks = from_plain(record["tasks"])
+            rebuilt["train_tasks"], rebuilt["test_tasks"] = tasks["train"], tasks["test"]
+        for name in ("ep_info_buffer", "ep_success_buffer"):
+            if record.get(name) is not None:
+                rebuilt[name] = deque(from_plain(record[name]), maxlen=int(data.get("_stats_window_size", 100)))
+        unknown = [key for key in pickled if key not in rebuilt and key not in given]
+        if unknown:
+            raise ValueError(
+                f"{path} stores {', '.join(unknown)} pickled, which PEARL.load(safe=True) does not unpickle (a "
+                "pickle can run any code). Pass them as custom_objects, or load with safe=False if you trust the file."
+            )
+        return {key: value for key, value in rebuilt.items() if key in pickled}
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "encoder"]
 
