@@ -107,7 +107,7 @@ def test_sampled_tasks_follow_the_paper_ranges():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"speed": -0.1}, "speed must be > 0"),
+        ({"speed": -0.1}, "speed must be a finite number > 0"),
         ({"max_components": 0}, "max_components"),
         ({"markers": np.zeros((0, 2))}, "markers must have shape"),
         ({"markers": [(1.5, 0.2)]}, "unit square"),
