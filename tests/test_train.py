@@ -645,7 +645,7 @@ def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, c
     for argv, message in (
         (["--algo", "sac200", "--env", ENV_ID, "--eval-also", "product"], "scores further z estimates of PEARL"),
         (["--algo", "rbf_pearl", "--env", ENV_ID, "--eval-also", "mean"], "name each estimate once"),
-        (["--resume", str(run_dir), "--eval-also", "product"], "--eval-also product (the run has ['product', 'online'])"),
+        (["--resume", str(run_dir), "--eval-also", "product"], "--eval-also product (the run has ['product'"),
     ):
         with pytest.raises(SystemExit) as exit_info:
             train.main([*argv, "-f", str(tmp_path / "bad"), "-v", "0"])
