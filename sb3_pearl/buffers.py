@@ -221,10 +221,14 @@ class MultiTaskReplayBuffer:
     _BOOKKEEPING_ARRAYS = ("pos", "filled", "episode_open", "encoder_slots", "encoder_count", "slots_since_round_start")
 
     def state_arrays(self) -> dict[str, np.ndarray]:
-        """Everything the buffer holds, as arrays (the rings up to the most filled task's slot), for an
-        ``.npz`` that :meth:`load_state_arrays` reads back into a buffer built with the same arguments."""
-        used = int(self.filled.max()) if self.n_tasks else 0
-        arrays = {name: np.ascontiguousarray(getattr(self, name)[:, :used]) for name in self._RING_ARRAYS}
+        """Everything the buffer holds, as arrays, for an ``.npz`` that :meth:`load_state_arrays` reads back
+        into a buffer built with the same arguments: each ring's written slots only, task after task
+        (``[sum of filled, ...]``; ``filled`` says where each task's part ends), so that a checkpoint of
+        many tasks costs what they collected, not tasks times the fullest task."""
+        arrays = {
+            name: np.concatenate([getattr(self, name)[task, :count] for task, count in enumerate(self.filled)])
+            for name in self._RING_ARRAYS
+        }
         arrays.update({name: getattr(self, name) for name in self._BOOKKEEPING_ARRAYS})
         arrays["layout"] = np.array(
             [self.n_tasks, self.buffer_size, self.obs_dim, self.action_dim, self.encoder_capacity]
@@ -232,7 +236,9 @@ class MultiTaskReplayBuffer:
         return arrays
 
     def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Take over :meth:`state_arrays` of a buffer of the same layout (tasks, capacity, dims).
+        """Take over :meth:`state_arrays` of a buffer of the same layout (tasks, capacity, dims), into this
+        freshly built (empty) buffer: slots beyond each task's stored part are left as they are, so that
+        the lazily allocated rings are not touched where nothing was collected.
 
         :raises ValueError: if the arrays come from a buffer of another layout, or are incomplete.
         """
@@ -245,12 +251,21 @@ class MultiTaskReplayBuffer:
                 f"The stored buffer has (tasks, buffer_size, obs dim, action dim, encoder capacity) = "
                 f"{tuple(arrays['layout'].tolist())}, this model's {tuple(layout)}."
             )
+        filled = arrays["filled"].astype(np.int64)
+        if filled.shape != (self.n_tasks,) or filled.min(initial=0) < 0 or filled.max(initial=0) > self.buffer_size:
+            raise ValueError(
+                f"The stored fill counts {filled.tolist()} do not fit {self.n_tasks} rings of {self.buffer_size}."
+            )
+        ends = np.cumsum(filled)
         for name in self._RING_ARRAYS:
             stored, ring = arrays[name], getattr(self, name)
-            if stored.shape[0] != ring.shape[0] or stored.shape[2:] != ring.shape[2:] or stored.dtype != ring.dtype:
-                raise ValueError(f"The stored {name} has shape {stored.shape} ({stored.dtype}); the ring {ring.shape}.")
-            ring[:, : stored.shape[1]] = stored
-            ring[:, stored.shape[1] :] = 0
+            if stored.shape != (int(ends[-1]), *ring.shape[2:]) or stored.dtype != ring.dtype:
+                raise ValueError(
+                    f"The stored {name} has shape {stored.shape} ({stored.dtype}); {int(ends[-1])} slots of "
+                    f"{ring.shape[2:]} ({ring.dtype}) were expected."
+                )
+            for task, (start, end) in enumerate(zip(ends - filled, ends, strict=True)):
+                ring[task, : end - start] = stored[start:end]
         for name in self._BOOKKEEPING_ARRAYS:
             current = getattr(self, name)
             if arrays[name].shape != current.shape:
