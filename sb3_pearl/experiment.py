@@ -51,6 +51,7 @@ from sb3_pearl.rl2 import RL2, GRUActorCriticPolicy
 from sb3_pearl.rl2.training import train_rl2
 from sb3_pearl.run_training import EVALUATIONS_FILE, model_file_is_complete, npz_is_complete, train_in_run_folder
 from sb3_pearl.sac_baselines import EVAL_SEED, TASK_SET_DEFAULTS, meta_test_tasks, split_task_set, train_sac_baseline
+from sb3_pearl.safe_storage import restore_from_zip
 from sb3_pearl.task_wrappers import TaskEncodingWrapper
 from sb3_pearl.tasks import TaskProtocolError, check_task_protocol
 from sb3_pearl.validation import (
@@ -671,7 +672,12 @@ def train_iterative(
     model = train_in_run_folder(
         run_dir,
         make_model=make_model,
-        load_model=lambda path: algorithm.load(path, env=env, device=config.device),
+        # PEARL.load unpickles nothing; MAML-PPO is rebuilt from the config and takes the zip's data.
+        load_model=lambda path: (
+            PEARL.load(path, env=env, device=config.device)
+            if algorithm is PEARL
+            else restore_from_zip(make_model(), path)
+        ),
         evaluation=evaluation,
         make_saver=lambda rng_states, run_files: ResumableCheckpointCallback(
             run_dir / CHECKPOINT_DIR, config.save_freq, rng_states, run_files

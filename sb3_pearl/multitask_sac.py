@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from sb3_pearl.callbacks import PeriodicEvalCallback
 from sb3_pearl.checkpoints import CHECKPOINT_DIR, StepCheckpointCallback
 from sb3_pearl.run_training import train_in_run_folder
+from sb3_pearl.safe_storage import restore_from_zip
 from sb3_pearl.task_wrappers import TaskEncodingWrapper, TaskSetWrapper
 from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
 
@@ -126,7 +127,9 @@ def train_multitask_sac(
     model = train_in_run_folder(
         run_dir,
         make_model=lambda: SAC(env=train_env, seed=seed, device=device, verbose=verbose, **sac_kwargs),
-        load_model=lambda path: SAC.load(path, env=train_env, device=device),
+        load_model=lambda path: restore_from_zip(
+            SAC(env=train_env, seed=seed, device=device, verbose=verbose, **sac_kwargs), path
+        ),
         evaluation=evaluation,
         make_saver=lambda rng_states, run_files: StepCheckpointCallback(
             run_dir / CHECKPOINT_DIR, save_freq, rng_states, run_files=run_files

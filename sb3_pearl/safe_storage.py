@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
 
 from sb3_pearl.atomic_files import replaced_on_success
 
@@ -189,3 +191,19 @@ def load_buffer(buffer: Any, path: pathlib.Path) -> None:
             )
         setattr(buffer, name, arrays[name])
     buffer.pos, buffer.full = int(arrays["pos"]), bool(arrays["full"])
+
+
+def restore_from_zip(model: BaseAlgorithm, path: str | pathlib.Path) -> BaseAlgorithm:
+    """Restore a freshly built ``model`` (same algorithm and configuration) from a zip it saved, without
+    unpickling: the counters and settings that the zip's ``data`` holds as JSON replace the model's, the
+    weights, optimizer states and torch variables are read with ``torch.load(weights_only=True)``, and
+    every entry SB3 stored pickled (spaces, schedules, episode statistics, task lists) keeps the fresh
+    model's own value, rebuilt from the same configuration. This is how a checkpoint of an SB3 algorithm
+    (the SAC baselines, RL2, MAML-PPO) resumes."""
+    data, pickled = pickled_entries(path)
+    model.__dict__.update({key: value for key, value in data.items() if key not in pickled})
+    _, params, variables = load_from_zip_file(path, device=model.device, load_data=False)
+    model.set_parameters(params, exact_match=True, device=model.device)
+    for name, value in (variables or {}).items():
+        recursive_setattr(model, f"{name}.data", value.data)
+    return model

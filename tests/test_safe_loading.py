@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch as th
 from conftest import tiny_pearl_kwargs
+from stable_baselines3.common.callbacks import BaseCallback
 from test_train import CrashAfterIteration, tiny_config
 
 from sb3_pearl import PEARL
@@ -26,6 +27,19 @@ ENV_IDS = [
     "SocialRL/GazeControlNonLinear-v0",
     "SocialRL/SocialNavigation-v0",
 ]
+
+
+class CrashAtTimestep(BaseCallback):
+    """Raises at the first step at or after ``timestep`` (after at least one checkpoint)."""
+
+    def __init__(self, timestep: int):
+        super().__init__()
+        self.timestep = timestep
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.timestep:
+            raise KeyboardInterrupt("simulated kill")
+        return True
 
 
 class Payload:
@@ -127,3 +141,20 @@ def test_checkpoints_are_data_and_a_pickled_buffer_is_refused(tmp_path):
     with pytest.raises(ValueError, match="allow_pickle"):
         resume(folder, verbose=0)
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("algo", ["blind_sac", "rl2", "maml_ppo"])
+def test_resuming_an_sb3_algorithm_never_unpickles_its_checkpoint(tmp_path, algo):
+    config = tiny_config(algo, save_freq=40 if algo != "maml_ppo" else 1)
+    reference = run(config, tmp_path / "straight", verbose=0)
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashAtTimestep(config.n_timesteps // 2 + 1)])
+    folder = tmp_path / "killed" / algo / "SocialRL-PointRobot-v0_1"
+    marker = tmp_path / "marker"
+    rewrite_data(
+        folder / "checkpoint" / "model.zip", lambda data: data.update(observation_space=pickled(Payload(marker)))
+    )
+    resume(folder, verbose=0)
+    assert not marker.exists()
+    with np.load(folder / "evaluations.npz") as found, np.load(reference / "evaluations.npz") as wanted:
+        assert found["timesteps"].tolist() == wanted["timesteps"].tolist()

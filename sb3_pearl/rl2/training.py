@@ -20,6 +20,7 @@ from sb3_pearl.callbacks import PeriodicEvalCallback
 from sb3_pearl.checkpoints import CHECKPOINT_DIR, StepCheckpointCallback
 from sb3_pearl.rl2.rl2 import RL2, evaluate_rl2
 from sb3_pearl.run_training import train_in_run_folder
+from sb3_pearl.safe_storage import restore_from_zip
 
 
 def train_rl2(
@@ -54,7 +55,9 @@ def train_rl2(
     return train_in_run_folder(  # type: ignore[return-value]
         run_dir,
         make_model=lambda: RL2(env=make_env(), seed=seed, device=device, verbose=verbose, **hyperparams),
-        load_model=lambda path: RL2.load(path, env=make_env(), device=device),
+        load_model=lambda path: restore_from_zip(
+            RL2(env=make_env(), seed=seed, device=device, verbose=verbose, **hyperparams), path
+        ),
         evaluation=evaluation,
         make_saver=lambda rng_states, run_files: StepCheckpointCallback(
             run_dir / CHECKPOINT_DIR, save_freq, rng_states, at="rollout_end", run_files=run_files
