@@ -13,17 +13,12 @@ import zipfile
 
 import numpy as np
 import pytest
-import torch as th
 from stable_baselines3.common.logger import CSVOutputFormat
-from test_train import CrashAfterIteration, tiny_config
+from test_train import CrashAfterIteration, assert_same_run, tiny_config
 
-from sb3_pearl import PEARL
 from sb3_pearl.atomic_files import partial_path, replaced_on_success, savez_atomically
 from sb3_pearl.experiment import find_run, is_finished, resume, run, run_or_continue
 from sb3_pearl.run_logger import ContinuedCSVOutputFormat, truncate_progress
-
-# Columns that measure the machine, not the run: they differ between any two runs.
-TIMING_COLUMNS = ("time/fps", "time/time_elapsed", "time/cpu_seconds", "time/collect_s", "time/train_s", "time/eval_s")
 
 
 def killed_run(tmp_path: pathlib.Path, iterations: int = 3) -> tuple[pathlib.Path, object]:
@@ -32,31 +27,6 @@ def killed_run(tmp_path: pathlib.Path, iterations: int = 3) -> tuple[pathlib.Pat
     with pytest.raises(KeyboardInterrupt):
         run(config, tmp_path / "killed", verbose=0, callbacks=[CrashAfterIteration(iterations)])
     return tmp_path / "killed" / "rbf_pearl" / "SocialRL-PointRobot-v0_1", config
-
-
-def assert_same_run(folder: pathlib.Path, reference: pathlib.Path) -> None:
-    """The final files of two runs hold the same model, evaluations and log rows."""
-    model, expected = PEARL.load(folder / "model.zip"), PEARL.load(reference / "model.zip")
-    for key in ("num_timesteps", "n_iterations", "_n_updates", "_episode_num"):
-        assert getattr(model, key) == getattr(expected, key), key
-    for (name, value), expected_value in zip(
-        model.policy.state_dict().items(), expected.policy.state_dict().values(), strict=True
-    ):
-        assert th.equal(value, expected_value), name
-    with np.load(folder / "evaluations.npz") as found, np.load(reference / "evaluations.npz") as wanted:
-        assert found.files == wanted.files
-        for key in wanted.files:
-            np.testing.assert_array_equal(found[key], wanted[key], err_msg=key)
-    assert progress_without_timing(folder) == progress_without_timing(reference)
-
-
-def progress_without_timing(folder: pathlib.Path) -> list[dict[str, str]]:
-    lines = (folder / "progress.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    return [
-        {key: value for key, value in zip(header, line.split(","), strict=True) if key not in TIMING_COLUMNS}
-        for line in lines[1:]
-    ]
 
 
 # -- atomic writes ------------------------------------------------------------------------------------

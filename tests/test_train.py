@@ -314,6 +314,35 @@ class CrashAfterIteration(IterationCallback):
             raise KeyboardInterrupt("simulated kill")
 
 
+# Columns that measure the machine, not the run: they differ between any two runs.
+TIMING_COLUMNS = ("time/fps", "time/time_elapsed", "time/cpu_seconds", "time/collect_s", "time/train_s", "time/eval_s")
+
+
+def assert_same_run(folder: pathlib.Path, reference: pathlib.Path) -> None:
+    """The final files of two runs hold the same model, evaluations and log rows."""
+    model, expected = PEARL.load(folder / "model.zip"), PEARL.load(reference / "model.zip")
+    for key in ("num_timesteps", "n_iterations", "_n_updates", "_episode_num"):
+        assert getattr(model, key) == getattr(expected, key), key
+    for (name, value), expected_value in zip(
+        model.policy.state_dict().items(), expected.policy.state_dict().values(), strict=True
+    ):
+        assert th.equal(value, expected_value), name
+    with np.load(folder / "evaluations.npz") as found, np.load(reference / "evaluations.npz") as wanted:
+        assert found.files == wanted.files
+        for key in wanted.files:
+            np.testing.assert_array_equal(found[key], wanted[key], err_msg=key)
+    assert progress_without_timing(folder) == progress_without_timing(reference)
+
+
+def progress_without_timing(folder: pathlib.Path) -> list[dict[str, str]]:
+    lines = (folder / "progress.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    return [
+        {key: value for key, value in zip(header, line.split(","), strict=True) if key not in TIMING_COLUMNS}
+        for line in lines[1:]
+    ]
+
+
 def test_resume_continues_where_the_killed_run_stopped(tmp_path):
     config = tiny_config("rbf_pearl", save_freq=1)
     straight = run(config, tmp_path / "straight", verbose=0)
@@ -325,16 +354,7 @@ def test_resume_continues_where_the_killed_run_stopped(tmp_path):
     resume(killed, verbose=0)
 
     # The counters continue, and with the restored random states the resumed run is the uninterrupted one.
-    resumed_model, straight_model = PEARL.load(killed / "model.zip"), PEARL.load(straight / "model.zip")
-    for key in ("num_timesteps", "n_iterations", "_n_updates", "_episode_num"):
-        assert getattr(resumed_model, key) == getattr(straight_model, key), key
-    for (name, resumed), straight_parameter in zip(
-        resumed_model.policy.state_dict().items(), straight_model.policy.state_dict().values(), strict=True
-    ):
-        assert th.equal(resumed, straight_parameter), name
-    with np.load(killed / "evaluations.npz") as resumed, np.load(straight / "evaluations.npz") as uninterrupted:
-        for key in uninterrupted.files:
-            np.testing.assert_array_equal(resumed[key], uninterrupted[key], err_msg=key)
+    assert_same_run(killed, straight)
     steps = [line.split(",") for line in (killed / "progress.csv").read_text().splitlines()]
     column = steps[0].index("time/total_timesteps")
     assert [int(row[column]) for row in steps[1:]] == [240, 320, 400, 480]
