@@ -279,14 +279,16 @@ RL2_RULES: dict[str, Rule] = {
 MAML_PPO_RULES: dict[str, Rule] = {
     **COMMON_RULES,
     **TASK_SET_RULES,
+    "gamma": number(above=0, maximum=1),
+    "n_test_tasks": COUNT,
     "meta_batch_size": SIZE,
     "n_inner_episodes": SIZE,
     "n_outer_episodes": optional(SIZE),
     "inner_lr": number(above=0),
     "n_inner_steps": SIZE,
     "n_outer_epochs": SIZE,
-    "clip_range": number(above=0),
+    "clip_range": number(above=0, maximum=1),
     "gae_lambda": PROBABILITY,
     "first_order": boolean,
-    "baseline_reg_coeff": number(minimum=0),
+    "baseline_reg_coeff": number(above=0),
 }

@@ -44,6 +44,7 @@ from sb3_pearl.callbacks import MetaEvalCallback, iteration_callbacks
 from sb3_pearl.evaluation import adapt_and_evaluate
 from sb3_pearl.maml_ppo.baselines import discounted_returns, fit_linear_baseline, generalized_advantages
 from sb3_pearl.tasks import check_task_protocol, sample_task_sets
+from sb3_pearl.validation import MAML_PPO_RULES, check_arguments
 
 SelfMAMLPPO = TypeVar("SelfMAMLPPO", bound="MAMLPPO")
 
@@ -205,36 +206,15 @@ class MAMLPPO(BaseAlgorithm):
         self._check_policy(policy)
         if n_outer_episodes is None:
             n_outer_episodes = n_inner_episodes
-        for name, value in (
-            ("meta_batch_size", meta_batch_size),
-            ("n_inner_episodes", n_inner_episodes),
-            ("n_outer_episodes", n_outer_episodes),
-            ("n_inner_steps", n_inner_steps),
-            ("n_outer_epochs", n_outer_epochs),
-            ("n_train_tasks", n_train_tasks),
-        ):
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
-        if isinstance(n_test_tasks, bool) or int(n_test_tasks) != n_test_tasks or n_test_tasks < 0:
-            raise ValueError(f"n_test_tasks must be an integer >= 0, got {n_test_tasks!r}.")
+        arguments = dict(locals())
+        check_arguments(
+            {name: arguments[name] for name in MAML_PPO_RULES if name in arguments}, MAML_PPO_RULES, source="MAMLPPO"
+        )
         if meta_batch_size > n_train_tasks:
             raise ValueError(
                 f"meta_batch_size ({meta_batch_size}) exceeds n_train_tasks ({n_train_tasks}): the meta-batch's "
                 "tasks are drawn without replacement, so use meta_batch_size <= n_train_tasks."
             )
-        for name, value in (("inner_lr", inner_lr), ("baseline_reg_coeff", baseline_reg_coeff)):
-            if not value > 0:
-                raise ValueError(f"{name} must be > 0, got {value!r}.")
-        if not isinstance(learning_rate, float | int) and not callable(learning_rate):
-            raise ValueError(f"learning_rate must be a float or a schedule, got {learning_rate!r}.")
-        if isinstance(learning_rate, float | int) and not learning_rate > 0:
-            raise ValueError(f"learning_rate must be > 0, got {learning_rate!r}.")
-        if not 0 < clip_range <= 1:
-            raise ValueError(f"clip_range must be in (0, 1], got {clip_range!r}.")
-        if not 0 < gamma <= 1:
-            raise ValueError(f"gamma must be in (0, 1], got {gamma!r}.")
-        if not 0 <= gae_lambda <= 1:
-            raise ValueError(f"gae_lambda must be in [0, 1], got {gae_lambda!r}.")
         super().__init__(
             policy,
             env,

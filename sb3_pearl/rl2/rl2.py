@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_pearl.rl2.policies import GRUActorCriticPolicy
 from sb3_pearl.rl2.trial import EVALUATE, RL2TrialWrapper
 from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
+from sb3_pearl.validation import RL2_RULES, check_arguments
 
 
 class RL2(RecurrentPPO):
@@ -59,14 +60,14 @@ class RL2(RecurrentPPO):
         n_explore_steps: int = 200,
         **kwargs: Any,
     ):
-        for name, value, low in (
-            ("n_train_tasks", n_train_tasks, 1),
-            ("n_test_tasks", n_test_tasks, 1),
-            ("task_seed", task_seed, 0),
-            ("n_explore_steps", n_explore_steps, 1),
-        ):
-            if isinstance(value, bool) or int(value) != value or value < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}.")
+        given = {
+            "n_train_tasks": n_train_tasks,
+            "n_test_tasks": n_test_tasks,
+            "task_seed": task_seed,
+            "n_explore_steps": n_explore_steps,
+            **{name: value for name, value in kwargs.items() if name in RL2_RULES},
+        }
+        check_arguments(given, RL2_RULES, source="RL2")
         self.n_train_tasks = int(n_train_tasks)
         self.n_test_tasks = int(n_test_tasks)
         self.task_seed = int(task_seed)
