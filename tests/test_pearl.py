@@ -265,3 +265,22 @@ def test_normalized_context_rewards_divide_the_encoders_reward_feature_by_their_
     loaded = PEARL.load(tmp_path / "model")
     assert loaded.encoder.reward_scale == pytest.approx(expected, rel=1e-5)
     assert PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs()).encoder.reward_scale == 1.0
+
+
+@pytest.mark.parametrize(
+    ("argument", "message"),
+    [
+        ({"latent_dim": True}, "latent_dim must be an integer >= 1, got True"),
+        ({"kl_lambda": float("nan")}, "kl_lambda must be a finite number >= 0, got nan"),
+        ({"gamma": 1.5, "tau": -1.0}, "gamma must be a finite number >= 0 and <= 1, got 1.5; tau must be"),
+        ({"ent_coef": "autox"}, "ent_coef must be a finite number >= 0, 'auto' or 'auto_<initial value > 0>'"),
+        ({"reward_scale": -5.0}, "reward_scale must be a finite number > 0, got -5.0"),
+        ({"policy_kwargs": {"rbf_range": [3.0, -3.0]}}, r"rbf_range must be two finite numbers \[low, high\]"),
+    ],
+)
+def test_the_constructor_names_every_bad_argument(point_env, argument, message):
+    kwargs = {**tiny_pearl_kwargs(), **argument}
+    if "policy_kwargs" in argument:
+        kwargs["policy_kwargs"] = {**tiny_pearl_kwargs()["policy_kwargs"], **argument["policy_kwargs"]}
+    with pytest.raises(ValueError, match=message):
+        PEARL("RBFContextPolicy", point_env, **kwargs)

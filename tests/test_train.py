@@ -479,6 +479,10 @@ def test_a_config_from_before_a_new_argument_is_the_same_run():
             "latent_dim must be an integer >= 1, got None",
         ),
         (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "latent_dim:abc"],
+            "latent_dim must be an integer >= 1, got 'abc'",
+        ),
+        (
             ["--algo", "pearl", "--env", ENV_ID, "-params", "learning_rate:abc"],
             "learning_rate must be a finite number > 0 or a schedule, got 'abc'",
         ),
