@@ -28,6 +28,7 @@ import pathlib
 import sys
 from typing import Any
 
+from sb3_pearl.evaluation import DEFAULT_POSTERIOR
 from sb3_pearl.experiment import (
     ALGORITHMS,
     RunConfig,
@@ -58,7 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="hyperparameters to vary: every combination of the listed values is a cell (with each algo, env, seed)",
     )
     parser.add_argument(
-        "--eval-posterior", default="mean", help="meta-test z estimate: mean, product, sample or online (default mean)"
+        "--eval-posterior",
+        default=DEFAULT_POSTERIOR,
+        help=f"meta-test z estimate: mean, product, sample or online (default {DEFAULT_POSTERIOR})",
     )
     parser.add_argument(
         "--eval-also",

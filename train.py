@@ -17,6 +17,7 @@ import sys
 
 import torch as th
 
+from sb3_pearl.evaluation import DEFAULT_POSTERIOR
 from sb3_pearl.experiment import ALGORITHMS, read_config, resolve_config, resume, run
 from sb3_pearl.hyperparams import SCALES, ConfigError, parse_overrides
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
@@ -41,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-explore-steps", type=int, help="meta-test exploration steps (default 200)")
     parser.add_argument(
         "--eval-posterior",
-        help=f"meta-test z: {', '.join(POSTERIOR_ESTIMATES)} (default mean, the paper's mean of per-transition means)",
+        help=f"meta-test z: {', '.join(POSTERIOR_ESTIMATES)} (default {DEFAULT_POSTERIOR}, PEARL's posterior mean; "
+        "mean: the paper's mean of the per-transition means)",
     )
     parser.add_argument(
         "--eval-also",
@@ -74,7 +76,7 @@ DEFAULTS = {
     "seed": 0,
     "scale": "cpu",
     "n_explore_steps": 200,
-    "eval_posterior": "mean",
+    "eval_posterior": DEFAULT_POSTERIOR,
     "device": "auto",
     "log_folder": "logs",
 }

@@ -68,10 +68,10 @@ def nearest_distance_ratio(train_z: np.ndarray, test_z: np.ndarray) -> float:
     return float(np.median(test_pairs.min(axis=1)) / np.median(train_pairs.min(axis=1)))
 
 
-def evaluate_run(run_dir: pathlib.Path, n_tasks: int, posterior: str) -> dict[str, Any]:
+def evaluate_run(run_dir: pathlib.Path, n_tasks: int, posterior: str, trusted: bool = False) -> dict[str, Any]:
     """The three returns on training and test tasks, and the z distance ratio, for one run folder."""
     config = read_config(run_dir)
-    model = PEARL.load(run_dir / "model.zip", env=config.make_env(), device="cpu")
+    model = PEARL.load(run_dir / "model.zip", env=config.make_env(), device="cpu", safe=not trusted)
     vec_env = DummyVecEnv([lambda: Monitor(config.make_env())])
     train = task_set_returns(model, vec_env, list(model.train_tasks[:n_tasks]), config.n_explore_steps, posterior)
     test = task_set_returns(model, vec_env, list(model.test_tasks[:n_tasks]), config.n_explore_steps, posterior)
@@ -91,8 +91,15 @@ def main() -> None:
     parser.add_argument("--out", type=pathlib.Path, required=True, help="JSON file to write")
     parser.add_argument("--n-tasks", type=int, default=20, help="tasks per set (default 20)")
     parser.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, default="product", help="z estimate")
+    parser.add_argument(
+        "--trusted",
+        action="store_true",
+        help="the run folders are your own: load zips saved before models kept a plain copy (unpickles them)",
+    )
     args = parser.parse_args()
-    results = {str(run_dir): evaluate_run(run_dir, args.n_tasks, args.posterior) for run_dir in args.run_dirs}
+    results = {
+        str(run_dir): evaluate_run(run_dir, args.n_tasks, args.posterior, args.trusted) for run_dir in args.run_dirs
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print("| run | train: own z | other task's z | z = 0 | test: own z | other task's z | z = 0 | z distance ratio |")

@@ -16,7 +16,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.atomic_files import savez_atomically
-from sb3_pearl.evaluation import evaluate_meta, evaluate_meta_estimates
+from sb3_pearl.evaluation import DEFAULT_POSTERIOR, evaluate_meta, evaluate_meta_estimates
 
 
 class IterationCallback(BaseCallback):
@@ -169,7 +169,7 @@ class MetaEvalCallback(IterationCallback):
         n_eval_episodes: int = 1,
         tasks: list[Any] | None = None,
         log_path: str | None = None,
-        posterior: str = "mean",
+        posterior: str = DEFAULT_POSTERIOR,
         seed: int | None = 0,
         verbose: int = 1,
         extra_posteriors: Sequence[str] = (),

@@ -20,13 +20,19 @@ if TYPE_CHECKING:
     from sb3_pearl.pearl.pearl import PEARL
 
 
+# The meta-test z estimate by default: PEARL's posterior mean (the product of the per-transition
+# factors), the z the networks are trained on; at least as good as the paper's mean of the factors' means
+# on every family measured (results/generalisation/README.md). posterior="mean" is the paper's protocol.
+DEFAULT_POSTERIOR = "product"
+
+
 def evaluate_meta(
     model: PEARL,
     env: gym.Env | VecEnv,
     tasks: Sequence[Any],
     n_explore_steps: int = 200,
     n_eval_episodes: int = 1,
-    posterior: str = "mean",
+    posterior: str = DEFAULT_POSTERIOR,
     deterministic: bool = True,
     seed: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:

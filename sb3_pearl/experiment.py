@@ -35,6 +35,7 @@ from sb3_pearl.checkpoints import (
     MODEL_FILE,
     ResumableCheckpointCallback,
 )
+from sb3_pearl.evaluation import DEFAULT_POSTERIOR
 from sb3_pearl.hyperparams import RUN_KEYS, ConfigError, check_keys, merge, plain, read_hyperparams_file, resolve_entry
 from sb3_pearl.maml_ppo import MAMLPPO, MAMLEvalCallback
 from sb3_pearl.multitask_sac import (
@@ -107,8 +108,8 @@ class RunConfig:
         policy forward per step for all of them); 1 for every other algorithm. It changes the random
         streams, so it is part of what a run is.
     :param n_explore_steps: meta-test exploration steps with z from the prior.
-    :param eval_posterior: the meta-test's z estimate: ``"mean"`` (the paper's), ``"product"``, ``"sample"`` or
-        ``"online"``, see :meth:`sb3_pearl.PEARL.infer_z_estimates`.
+    :param eval_posterior: the meta-test's z estimate: ``"product"`` (PEARL's posterior mean, the default),
+        ``"mean"`` (the paper's), ``"sample"`` or ``"online"``, see :meth:`sb3_pearl.PEARL.infer_z_estimates`.
     :param eval_also: PEARL: further z estimates each meta-test also scores, on the same exploration and
         episodes (``evaluations.npz`` key ``task_returns_<estimate>``).
     :param device: torch device.
@@ -126,7 +127,7 @@ class RunConfig:
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     n_envs: int = 1
     n_explore_steps: int = 200
-    eval_posterior: str = "mean"
+    eval_posterior: str = DEFAULT_POSTERIOR
     eval_also: list[str] = dataclasses.field(default_factory=list)
     device: str = "auto"
     frozen_encoder: str | None = None
@@ -231,7 +232,7 @@ def resolve_config(
     eval_freq: int | None = None,
     save_freq: int | None = None,
     n_explore_steps: int = 200,
-    eval_posterior: str = "mean",
+    eval_posterior: str = DEFAULT_POSTERIOR,
     device: str = "auto",
     frozen_encoder: str | pathlib.Path | None = None,
     eval_also: Sequence[str] = (),

@@ -284,3 +284,16 @@ def test_the_constructor_names_every_bad_argument(point_env, argument, message):
         kwargs["policy_kwargs"] = {**tiny_pearl_kwargs()["policy_kwargs"], **argument["policy_kwargs"]}
     with pytest.raises(ValueError, match=message):
         PEARL("RBFContextPolicy", point_env, **kwargs)
+
+
+def test_an_estimates_score_does_not_depend_on_which_estimate_is_the_runs_own(point_env):
+    from sb3_pearl.evaluation import evaluate_meta_estimates
+
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(240)
+    kwargs = dict(n_explore_steps=20, seed=0)
+    product_first = evaluate_meta_estimates(model, point_env, model.test_tasks, ["product", "mean"], **kwargs)
+    mean_first = evaluate_meta_estimates(model, point_env, model.test_tasks, ["mean", "product"], **kwargs)
+    for estimate in ("product", "mean"):
+        np.testing.assert_array_equal(product_first[estimate][0], mean_first[estimate][0])
+    assert not np.array_equal(product_first["product"][0], product_first["mean"][0])

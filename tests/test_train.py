@@ -542,7 +542,7 @@ def test_resume_refuses_options_that_differ_from_the_run(tmp_path, capsys):
     with pytest.raises(KeyboardInterrupt):
         run(config, tmp_path, verbose=0, callbacks=[CrashAfterIteration(1)])
     killed = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
-    argv = ["--resume", str(killed), "--seed", "7", "--scale", "paper", "--eval-posterior", "product"]
+    argv = ["--resume", str(killed), "--seed", "7", "--scale", "paper", "--eval-posterior", "sample"]
     with pytest.raises(SystemExit) as exit_info:
         train.main([*argv, "-params", "kl_lambda:1"])
     error = capsys.readouterr().err
@@ -550,7 +550,7 @@ def test_resume_refuses_options_that_differ_from_the_run(tmp_path, capsys):
     for shown in (
         "--seed 7 (the run has 0)",
         "--scale paper (the run has 'cpu')",
-        "--eval-posterior product",
+        "--eval-posterior sample",
         "-params",
     ):
         assert shown in error, shown
@@ -655,21 +655,23 @@ def test_sac_baselines_meet_pearls_meta_test_tasks():
 def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, capsys):
     from sb3_pearl.plots.cli import main as plots_main
 
-    assert train_cli(tmp_path, "rbf_pearl", "--eval-also", "product", "online", "-v", "1") == 0
+    assert train_cli(tmp_path, "rbf_pearl", "--eval-also", "mean", "online", "-v", "1") == 0
     run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
-    assert read_config(run_dir).eval_also == ["product", "online"]
+    config = read_config(run_dir)
+    assert (config.eval_posterior, config.eval_also) == ("product", ["mean", "online"])  # product by default
     with np.load(run_dir / "evaluations.npz") as data:
         assert data["task_returns_online"].shape == data["task_returns"].shape
-        product_final = data["task_returns_product"][-1].mean()
+        mean_final = data["task_returns_mean"][-1].mean()
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
-    assert f"{product_final:.2f} (product z)" in last_line, "the final line shows every estimate"
+    assert "with the product z estimate" in last_line
+    assert f"{mean_final:.2f} (mean z)" in last_line, "the final line shows every estimate"
     assert "(task-blind -15.9, oracle -6.4: python scripts/reference_policies.py" in last_line
-    plots_main(["table", str(tmp_path), "--posterior", "product"])
-    assert f"{product_final:.1f}" in capsys.readouterr().out
+    plots_main(["table", str(tmp_path), "--posterior", "mean"])
+    assert f"{mean_final:.1f}" in capsys.readouterr().out
     for argv, message in (
         (["--algo", "sac200", "--env", ENV_ID, "--eval-also", "product"], "scores further z estimates of PEARL"),
-        (["--algo", "rbf_pearl", "--env", ENV_ID, "--eval-also", "mean"], "name each estimate once"),
-        (["--resume", str(run_dir), "--eval-also", "product"], "--eval-also product (the run has ['product'"),
+        (["--algo", "rbf_pearl", "--env", ENV_ID, "--eval-also", "product"], "name each estimate once"),
+        (["--resume", str(run_dir), "--eval-also", "product"], "--eval-also product (the run has ['mean'"),
     ):
         with pytest.raises(SystemExit) as exit_info:
             train.main([*argv, "-f", str(tmp_path / "bad"), "-v", "0"])

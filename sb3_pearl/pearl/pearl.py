@@ -24,6 +24,7 @@ from torch.nn import functional as F
 from sb3_pearl.buffers import MultiTaskReplayBuffer
 from sb3_pearl.callbacks import PhaseClock, iteration_callbacks
 from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
+from sb3_pearl.evaluation import DEFAULT_POSTERIOR
 from sb3_pearl.guards import LossWatch, check_finite_transitions
 from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
 from sb3_pearl.pearl.precision import choose_precision
@@ -638,17 +639,18 @@ class PEARL(OffPolicyAlgorithm):
         self,
         env: gym.Env | VecEnv,
         n_steps: int = 200,
-        posterior: str = "mean",
+        posterior: str = DEFAULT_POSTERIOR,
         seed: int | None = None,
     ) -> np.ndarray:
         """Adapt to the env's current task: explore with z from the prior, then fix z to the posterior.
 
         The policy explores for ``n_steps`` steps (z redrawn from N(0, I) at every episode start), the
-        encoder maps those transitions to per-transition Gaussian factors, and z is set to their mean
-        (``posterior="mean"``, the paper's protocol), to the product-of-Gaussians posterior mean
-        (``"product"``, PEARL's), to a draw from that posterior (``"sample"``), or to a draw after an
-        exploration whose z follows the posterior episode by episode (``"online"``, the original PEARL
-        code's evaluation; see :meth:`infer_z_estimates`). Afterwards :meth:`predict` acts with that z.
+        encoder maps those transitions to per-transition Gaussian factors, and z is set to the
+        product-of-Gaussians posterior mean (``"product"``, PEARL's, the default), to the mean of the
+        factors' means (``posterior="mean"``, the paper's protocol), to a draw from that posterior
+        (``"sample"``), or to a draw after an exploration whose z follows the posterior episode by episode
+        (``"online"``, the original PEARL code's evaluation; see :meth:`infer_z_estimates`). Afterwards
+        :meth:`predict` acts with that z.
 
         :param env: the env whose current task (``set_task``) is explored; it is reset first.
         :param n_steps: exploration steps.
@@ -667,7 +669,9 @@ class PEARL(OffPolicyAlgorithm):
         self.policy.set_z(z)
         return z.cpu().numpy()
 
-    def infer_z(self, env: VecEnv, n_steps: int = 200, posterior: str = "mean", seed: int | None = None) -> th.Tensor:
+    def infer_z(
+        self, env: VecEnv, n_steps: int = 200, posterior: str = DEFAULT_POSTERIOR, seed: int | None = None
+    ) -> th.Tensor:
         """:meth:`adapt` for every sub-env of ``env`` side by side: ``z [num_envs, latent_dim]``, one per task.
 
         Every sub-env explores its current task for ``n_steps`` steps (one policy forward per step for all
