@@ -9,6 +9,7 @@ of the factors, which is again Gaussian with precision-weighted mean. Shapes are
 from __future__ import annotations
 
 import torch as th
+from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 from torch.nn import functional as F
 
@@ -97,3 +98,25 @@ class ContextEncoder(nn.Module):
     def posterior(self, context: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """The product-of-Gaussians posterior ``(mean, variance)``, each ``[..., latent_dim]``."""
         return product_of_gaussians(*self.factors(context))
+
+
+class RewardDecoder(nn.Module):
+    """An auxiliary head that predicts a transition's reward from (s, a[, s']) and the task variable z.
+
+    Not in PEARL or the paper: VariBAD (Zintgraf et al. 2020) trains its encoder by decoding rewards, so
+    that z must carry what the reward function is. PEARL's ``reward_decoder_coef > 0`` adds this head's
+    squared error, through a reparameterised z, to the encoder's loss (see :class:`sb3_pearl.PEARL`).
+
+    :param input_dim: features of (s, a[, s']).
+    :param latent_dim: size of z.
+    :param net_arch: hidden layer widths.
+    :param activation_fn: activation between layers.
+    """
+
+    def __init__(self, input_dim: int, latent_dim: int, net_arch: list[int], activation_fn: type[nn.Module]):
+        super().__init__()
+        self.net = nn.Sequential(*create_mlp(input_dim + latent_dim, 1, list(net_arch), activation_fn))
+
+    def forward(self, transition: th.Tensor, z: th.Tensor) -> th.Tensor:
+        """Predicted rewards ``[..., 1]`` for transitions ``[..., input_dim]`` and z broadcast to them."""
+        return self.net(th.cat([transition, z.expand(*transition.shape[:-1], z.shape[-1])], dim=-1))

@@ -226,6 +226,7 @@ PEARL_RULES: dict[str, Rule] = {
     "normalize_context_rewards": boolean,
     "precision": one_of("auto", "fp32", "bf16"),
     "freeze_encoder": boolean,
+    "reward_decoder_coef": number(minimum=0),
 }
 
 CONTEXT_POLICY_RULES: dict[str, Rule] = {
@@ -236,6 +237,7 @@ CONTEXT_POLICY_RULES: dict[str, Rule] = {
     "rbf_trainable": boolean,
     "rbf_range": interval,
     "n_critics": SIZE,
+    "reward_decoder_net_arch": optional(integer_list()),
 }
 
 SAC_RULES: dict[str, Rule] = {

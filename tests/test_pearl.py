@@ -297,3 +297,53 @@ def test_an_estimates_score_does_not_depend_on_which_estimate_is_the_runs_own(po
     for estimate in ("product", "mean"):
         np.testing.assert_array_equal(product_first[estimate][0], mean_first[estimate][0])
     assert not np.array_equal(product_first["product"][0], product_first["mean"][0])
+
+
+# -- the auxiliary reward decoder (off by default) ---------------------------------------------------------
+def test_without_the_reward_decoder_nothing_changes(point_env):
+    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
+    assert model.reward_decoder_coef == 0 and model.policy.reward_decoder is None
+    assert not any(key.startswith("reward_decoder") for key in model.policy.state_dict())
+
+
+def test_the_reward_decoder_trains_with_the_encoder_and_is_saved(point_env, tmp_path):
+    model = PEARL("RBFContextPolicy", point_env, reward_decoder_coef=1.0, **tiny_pearl_kwargs(gradient_steps=30))
+    decoder = model.policy.reward_decoder
+    assert [layer.out_features for layer in decoder.net if isinstance(layer, th.nn.Linear)] == [64, 64, 1]
+    in_encoder_optimizer = {id(p) for group in model.encoder.optimizer.param_groups for p in group["params"]}
+    assert {id(p) for p in decoder.parameters()} <= in_encoder_optimizer
+    before = [p.detach().clone() for p in decoder.parameters()]
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    model.learn(total_timesteps=240, reset_num_timesteps=False)
+    assert all(not th.equal(a, b) for a, b in zip(before, decoder.parameters(), strict=True))
+    header, row = (tmp_path / "log" / "progress.csv").read_text().splitlines()[:2]
+    loss = float(dict(zip(header.split(","), row.split(","), strict=True))["train/reward_decoder_loss"])
+    assert np.isfinite(loss) and loss >= 0
+    model.save(tmp_path / "model.zip")
+    loaded = PEARL.load(tmp_path / "model.zip")
+    for (name, value), saved in zip(
+        loaded.policy.reward_decoder.state_dict().items(), decoder.state_dict().values(), strict=True
+    ):
+        assert th.equal(value, saved), name
+
+
+def test_the_reward_decoder_loss_reaches_the_encoder_through_z(point_env):
+    model = PEARL("RBFContextPolicy", point_env, reward_decoder_coef=1.0, **tiny_pearl_kwargs())
+    model.learn(total_timesteps=160 + 80)
+    tasks = np.arange(2)
+    context = model.replay_buffer.sample_context(tasks, 5)
+    batch = model.replay_buffer.sample(tasks, 8)
+    mean, variance = model.encoder.posterior(context)
+    z = (mean + variance.sqrt() * th.randn_like(mean)).unsqueeze(1)
+    model.encoder.zero_grad()
+    loss = model._reward_decoder_loss(batch.observations, batch.actions, batch.next_observations, batch.rewards, z)
+    loss.backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.encoder.parameters())
+
+
+def test_a_reward_decoder_without_its_coefficient_is_an_error(point_env):
+    kwargs = tiny_pearl_kwargs(policy_kwargs={"reward_decoder_net_arch": [8]})
+    with pytest.raises(ValueError, match="reward_decoder_coef is 0, so the decoder would never train"):
+        PEARL("RBFContextPolicy", point_env, **kwargs)

@@ -42,6 +42,7 @@ from sb3_pearl.tasks import check_task_protocol, sample_task_sets
 from sb3_pearl.validation import PEARL_RULES, check_arguments
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
+DEFAULT_REWARD_DECODER_NET_ARCH = (64, 64)
 POSTERIOR_ESTIMATES = ("mean", "product", "sample", "online")
 
 
@@ -105,6 +106,12 @@ class PEARL(OffPolicyAlgorithm):
     :param freeze_encoder: if True, the context encoder is not trained (no gradient reaches it): fresh actor
         and critics learn on a fixed task representation, e.g. one copied from another run with
         :meth:`load_encoder` (the paper's encoder analysis). Default False.
+    :param reward_decoder_coef: weight of an auxiliary loss that is not in PEARL or the paper (default 0:
+        off): a reward decoder predicts each RL-batch transition's reward from (s, a[, s']) and the
+        task's reparameterised z, and its mean squared error (rewards times ``context_reward_scale``)
+        joins the critic loss and the KL in training the encoder, as VariBAD trains its encoder, so
+        that z must carry the reward function rather than only what helps the critics on the training
+        tasks. Its network is ``policy_kwargs["reward_decoder_net_arch"]`` (default [64, 64]).
     :param policy_kwargs: policy arguments: ``latent_transform``, ``n_rbf``, ``rbf_trainable``,
         ``rbf_range``, ``net_arch``, ``encoder_net_arch``, ``activation_fn``, ``n_critics``, ...
     :param stats_window_size: episodes averaged in the rollout logs.
@@ -157,6 +164,7 @@ class PEARL(OffPolicyAlgorithm):
         normalize_context_rewards: bool = False,
         precision: str = "auto",
         freeze_encoder: bool = False,
+        reward_decoder_coef: float = 0.0,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -170,6 +178,16 @@ class PEARL(OffPolicyAlgorithm):
         check_arguments(
             {name: arguments[name] for name in PEARL_RULES if name in arguments}, PEARL_RULES, source="PEARL"
         )
+        policy_kwargs = dict(policy_kwargs or {})
+        if reward_decoder_coef > 0:
+            policy_kwargs.setdefault("reward_decoder_net_arch", list(DEFAULT_REWARD_DECODER_NET_ARCH))
+            if policy_kwargs["reward_decoder_net_arch"] is None:
+                raise ValueError("reward_decoder_coef > 0 needs a reward decoder: reward_decoder_net_arch is None.")
+        elif policy_kwargs.get("reward_decoder_net_arch") is not None:
+            raise ValueError(
+                "policy_kwargs sets reward_decoder_net_arch but reward_decoder_coef is 0, so the decoder would "
+                "never train; set reward_decoder_coef > 0 or drop reward_decoder_net_arch."
+            )
         if meta_batch_size > n_train_tasks:
             raise ValueError(
                 f"meta_batch_size ({meta_batch_size}) exceeds n_train_tasks ({n_train_tasks}): the meta-batch's "
@@ -228,6 +246,7 @@ class PEARL(OffPolicyAlgorithm):
         self.precision = precision
         self.precision_reason = "set explicitly"
         self.freeze_encoder = bool(freeze_encoder)
+        self.reward_decoder_coef = float(reward_decoder_coef)
         self.ent_coef_optimizer: th.optim.Optimizer | None = None
         self.n_iterations = 0
         self.train_tasks: list = []
@@ -542,11 +561,16 @@ class PEARL(OffPolicyAlgorithm):
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
         # Statistics stay on the device and are read once at the end (no synchronisation per step).
-        totals = {name: th.zeros((), device=self.device) for name in ("critic", "actor", "ent_coef", "ent_coef_loss")}
+        totals = {
+            name: th.zeros((), device=self.device)
+            for name in ("critic", "actor", "ent_coef", "ent_coef_loss", "reward_decoder")
+        }
         kl_per_dim = th.zeros(self.latent_dim, device=self.device)
         variance_per_dim = th.zeros(self.latent_dim, device=self.device)
         critic_parameters = list(self.critic.parameters())
-        losses = LossWatch(("critic loss", "KL term", "actor loss", "entropy coefficient loss"), self.device)
+        losses = LossWatch(
+            ("critic loss", "KL term", "actor loss", "entropy coefficient loss", "reward decoder loss"), self.device
+        )
         first_update = self._n_updates
         no_loss = th.zeros((), device=self.device)  # stands in for the entropy loss of a fixed coefficient
 
@@ -590,6 +614,10 @@ class PEARL(OffPolicyAlgorithm):
             kl_per_task = kl.sum(dim=-1)
             kl_term = kl_per_task.sum() if self.kl_reduction == "sum" else kl_per_task.mean()
             encoder_critic_loss = critic_loss + self.kl_lambda * kl_term
+            decoder_loss = no_loss
+            if self.reward_decoder_coef > 0:
+                decoder_loss = self._reward_decoder_loss(obs, batch.actions, next_obs, batch.rewards, z)
+                encoder_critic_loss = encoder_critic_loss + self.reward_decoder_coef * decoder_loss
             self.critic.optimizer.zero_grad()
             self.encoder.optimizer.zero_grad()
             encoder_critic_loss.backward()
@@ -613,7 +641,11 @@ class PEARL(OffPolicyAlgorithm):
             if self._n_updates % self.target_update_interval == 0:
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
 
-            losses.update(step, (critic_loss, kl_term, actor_loss, no_loss if ent_coef_loss is None else ent_coef_loss))
+            losses.update(
+                step,
+                (critic_loss, kl_term, actor_loss, no_loss if ent_coef_loss is None else ent_coef_loss, decoder_loss),
+            )
+            totals["reward_decoder"] += decoder_loss.detach()
             totals["critic"] += critic_loss.detach()
             totals["actor"] += actor_loss.detach()
             totals["ent_coef"] += ent_coef.detach().squeeze()
@@ -627,12 +659,27 @@ class PEARL(OffPolicyAlgorithm):
         self.logger.record("train/ent_coef", (totals["ent_coef"] / gradient_steps).item())
         if self.ent_coef_optimizer is not None:
             self.logger.record("train/ent_coef_loss", (totals["ent_coef_loss"] / gradient_steps).item())
+        if self.reward_decoder_coef > 0:
+            self.logger.record("train/reward_decoder_loss", (totals["reward_decoder"] / gradient_steps).item())
         mean_kl = (kl_per_dim / gradient_steps).tolist()
         mean_variance = (variance_per_dim / gradient_steps).tolist()
         self.logger.record("train/kl", float(np.sum(mean_kl)))
         for dim, (kl_value, variance_value) in enumerate(zip(mean_kl, mean_variance, strict=True)):
             self.logger.record(f"train/kl_dim_{dim}", kl_value)
             self.logger.record(f"train/posterior_var_dim_{dim}", variance_value)
+
+    def _reward_decoder_loss(
+        self, obs: th.Tensor, actions: th.Tensor, next_obs: th.Tensor, rewards: th.Tensor, z: th.Tensor
+    ) -> th.Tensor:
+        """Mean squared error of the reward decoder on a meta-batch (``[tasks, batch, ...]``, z ``[tasks, 1,
+        latent]``, reparameterised so that the error trains the encoder), rewards scaled as the encoder
+        sees them."""
+        decoder = self.policy.reward_decoder
+        assert decoder is not None, "reward_decoder_coef > 0 builds the policy with a reward decoder"
+        parts = [obs, actions, next_obs] if self.use_next_obs_in_context else [obs, actions]
+        with self._autocast():
+            predicted = decoder(th.cat(parts, dim=-1), z)
+        return F.mse_loss(predicted, rewards * self.context_reward_scale)
 
     # -- meta-test --------------------------------------------------------------------------------------
     def adapt(

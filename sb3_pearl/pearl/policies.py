@@ -21,7 +21,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder
+from sb3_pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder, RewardDecoder
 from sb3_pearl.latent_transforms import DEFAULT_N_RBF, DEFAULT_RBF_RANGE, make_latent_transform
 from sb3_pearl.validation import CONTEXT_POLICY_RULES, PEARL_RULES, check_arguments
 
@@ -186,6 +186,9 @@ class ContextPolicy(BasePolicy):
     :param optimizer_class: optimizer of all networks.
     :param optimizer_kwargs: its extra keyword arguments (for Adam, ``fused=True`` unless given: one
         kernel per step instead of one per parameter tensor).
+    :param reward_decoder_net_arch: hidden layers of the auxiliary reward decoder (``reward_decoder``,
+        trained by the encoder's optimizer), or None for none; PEARL sets it when its
+        ``reward_decoder_coef`` is above 0.
     """
 
     def __init__(
@@ -205,6 +208,7 @@ class ContextPolicy(BasePolicy):
         n_critics: int = 2,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        reward_decoder_net_arch: list[int] | None = None,
     ):
         super().__init__(
             observation_space,
@@ -223,6 +227,7 @@ class ContextPolicy(BasePolicy):
                 "rbf_trainable": rbf_trainable,
                 "rbf_range": rbf_range,
                 "n_critics": n_critics,
+                "reward_decoder_net_arch": reward_decoder_net_arch,
             },
             {**CONTEXT_POLICY_RULES, "latent_dim": PEARL_RULES["latent_dim"]},
             source="policy_kwargs",
@@ -239,6 +244,7 @@ class ContextPolicy(BasePolicy):
         self.rbf_trainable = rbf_trainable
         self.rbf_range = tuple(rbf_range)
         self.n_critics = n_critics
+        self.reward_decoder_net_arch = None if reward_decoder_net_arch is None else list(reward_decoder_net_arch)
         self.obs_dim = int(np.prod(observation_space.shape))
         self.action_dim = int(np.prod(action_space.shape))
         self.register_buffer("z", th.zeros(latent_dim))
@@ -263,6 +269,13 @@ class ContextPolicy(BasePolicy):
         self.critic = ContextCritic(
             self.obs_dim, self.action_dim, prototype, self.net_arch, self.activation_fn, self.n_critics
         )
+        # The auxiliary reward decoder (PEARL's reward_decoder_coef), if any, learns with the encoder.
+        self.reward_decoder = None
+        if self.reward_decoder_net_arch is not None:
+            transition_dim = self.context_dim - 1  # (s, a[, s']): the context without its reward
+            self.reward_decoder = RewardDecoder(
+                transition_dim, self.latent_dim, self.reward_decoder_net_arch, self.activation_fn
+            )
         self.critic_target = copy.deepcopy(self.critic)
         self.critic_target.requires_grad_(False)
         self.critic_target.train(False)
@@ -272,6 +285,8 @@ class ContextPolicy(BasePolicy):
             optimizer_kwargs.setdefault("fused", True)
         for network in (self.encoder, self.actor, self.critic):
             trainable = [p for p in network.parameters() if p.requires_grad]
+            if network is self.encoder and self.reward_decoder is not None:
+                trainable += list(self.reward_decoder.parameters())
             network.optimizer = self.optimizer_class(trainable, lr=learning_rate, **optimizer_kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -287,6 +302,7 @@ class ContextPolicy(BasePolicy):
             rbf_trainable=self.rbf_trainable,
             rbf_range=self.rbf_range,
             n_critics=self.n_critics,
+            reward_decoder_net_arch=self.reward_decoder_net_arch,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
             lr_schedule=self._dummy_schedule,
@@ -313,6 +329,8 @@ class ContextPolicy(BasePolicy):
         return self.actor(self.flatten_obs(observation), self.z, deterministic)
 
     def set_training_mode(self, mode: bool) -> None:
+        if self.reward_decoder is not None:
+            self.reward_decoder.train(mode)
         self.encoder.train(mode)
         self.actor.train(mode)
         self.critic.train(mode)
