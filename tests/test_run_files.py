@@ -136,6 +136,9 @@ def kill_anywhere(tmp_path: pathlib.Path, n_kills: int, seed: int) -> None:
     # instead would deadlock the child in torch's thread pool; spawning would import for seconds per kill.
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["sb3_pearl.experiment", "envs"])
+    warm_up = context.Process(target=os.getpid)  # starts the fork server, so that no kill lands in its start-up
+    warm_up.start()
+    warm_up.join()
     generator = random.Random(seed)
     actions = []
     for index in range(n_kills):
