@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import re
 import sys
 
 import gymnasium as gym
@@ -595,6 +596,8 @@ def test_the_paper_scale_is_selected(tmp_path):
 
 def test_progress_bar(tmp_path, capsys):
     assert train_cli(tmp_path, "vanilla_pearl", "--progress") == 0
+    # rich's bar ends at the run's real step count (not n_envs times it).
+    assert re.search(r"100% .* 480/480", capsys.readouterr().out), "no finished progress bar was drawn"
 
 
 def test_env_kwargs_reach_the_env():
