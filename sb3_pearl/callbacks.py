@@ -64,7 +64,8 @@ class EvaluationLog:
     SB3's ``EvalCallback`` keys: ``timesteps`` ``[n_evals]``, ``results`` and ``ep_lengths``
     ``[n_evals, n_tasks * n_eval_episodes]`` (the mean of a row is the return over the tasks), plus
     ``task_returns`` ``[n_evals, n_tasks, n_eval_episodes]`` and ``iterations`` ``[n_evals]`` (PEARL's
-    iteration count; the number of gradient updates for SB3 algorithms). A PEARL meta-test that also
+    iteration count; the number of gradient updates for SB3 algorithms; left out where no single count
+    applies, as for the per-task SAC baselines). A PEARL meta-test that also
     scores other z estimates adds ``task_returns_<estimate>`` (same shape) for each of them.
     """
 
@@ -72,7 +73,7 @@ class EvaluationLog:
 
     def __init__(self) -> None:
         self.timesteps: list[int] = []
-        self.iterations: list[int] = []
+        self.iterations: list[int | None] = []
         self.task_returns: list[np.ndarray] = []
         self.task_lengths: list[np.ndarray] = []
         self.extra_returns: dict[str, list[np.ndarray]] = {}
@@ -80,7 +81,7 @@ class EvaluationLog:
     def append(
         self,
         timesteps: int,
-        iteration: int,
+        iteration: int | None,
         returns: np.ndarray,
         lengths: np.ndarray,
         extra_returns: dict[str, np.ndarray] | None = None,
@@ -94,7 +95,7 @@ class EvaluationLog:
                 f"now {sorted(extra_returns)}."
             )
         self.timesteps.append(int(timesteps))
-        self.iterations.append(int(iteration))
+        self.iterations.append(None if iteration is None else int(iteration))
         self.task_returns.append(np.asarray(returns, dtype=float))
         self.task_lengths.append(np.asarray(lengths, dtype=np.int64))
         for name, values in extra_returns.items():
@@ -113,7 +114,11 @@ class EvaluationLog:
         with np.load(path) as data:
             kept = data["timesteps"] <= max_timesteps
             self.timesteps = [int(step) for step in data["timesteps"][kept]]
-            self.iterations = [int(iteration) for iteration in data["iterations"][kept]]
+            self.iterations = (
+                [int(iteration) for iteration in data["iterations"][kept]]
+                if "iterations" in data.files
+                else [None] * int(kept.sum())
+            )
             self.task_returns = list(data["task_returns"][kept])
             self.task_lengths = list(
                 data["ep_lengths"][kept].reshape(data["task_returns"][kept].shape).astype(np.int64)
@@ -130,10 +135,11 @@ class EvaluationLog:
         os.makedirs(folder, exist_ok=True)
         task_returns = np.stack(self.task_returns)
         task_lengths = np.stack(self.task_lengths)
+        counts = {} if None in self.iterations else {"iterations": np.array(self.iterations)}
         savez_atomically(
             os.path.join(folder, "evaluations.npz"),
             timesteps=np.array(self.timesteps),
-            iterations=np.array(self.iterations),
+            **counts,
             results=task_returns.reshape(len(task_returns), -1),
             ep_lengths=task_lengths.reshape(len(task_lengths), -1),
             task_returns=task_returns,

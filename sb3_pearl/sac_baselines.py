@@ -29,6 +29,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pearl.atomic_files import save_model, savez_atomically
+from sb3_pearl.callbacks import EvaluationLog
 from sb3_pearl.guards import NonFiniteGuardCallback
 from sb3_pearl.run_logger import make_run_logger
 from sb3_pearl.run_training import npz_is_complete
@@ -182,17 +183,15 @@ def train_sac_baseline(
 
 
 def write_evaluations(run_dir: pathlib.Path, results: list[dict[str, np.ndarray]]) -> None:
-    """``evaluations.npz`` over all tasks: ``task_returns`` ``[evaluations, tasks, episodes]``, SB3's keys."""
+    """``evaluations.npz`` over all tasks (:class:`~sb3_pearl.callbacks.EvaluationLog`, the one writer of
+    the file): evaluation ``e`` holds every task's returns at its ``e``-th evaluation."""
     timesteps = results[0]["timesteps"]
     for index, result in enumerate(results):
         if not np.array_equal(result["timesteps"], timesteps):
             raise ValueError(f"Task {index} was evaluated at steps {result['timesteps']}, task 0 at {timesteps}.")
-    task_returns = np.stack([result["returns"] for result in results], axis=1)
-    task_lengths = np.stack([result["lengths"] for result in results], axis=1)
-    savez_atomically(
-        run_dir / "evaluations.npz",
-        timesteps=timesteps,
-        results=task_returns.reshape(len(timesteps), -1),
-        ep_lengths=task_lengths.reshape(len(timesteps), -1),
-        task_returns=task_returns,
-    )
+    log = EvaluationLog()
+    for evaluation, step in enumerate(timesteps):
+        returns = np.stack([result["returns"][evaluation] for result in results])
+        lengths = np.stack([result["lengths"][evaluation] for result in results])
+        log.append(int(step), None, returns, lengths)
+    log.save(str(run_dir))
