@@ -18,7 +18,7 @@ import sys
 import torch as th
 
 from sb3_pearl.evaluation import DEFAULT_POSTERIOR
-from sb3_pearl.experiment import ALGORITHMS, read_config, resolve_config, resume, run
+from sb3_pearl.experiment import ALGORITHMS, DEVICES, read_config, resolve_config, resume, run
 from sb3_pearl.hyperparams import SCALES, ConfigError, parse_overrides
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl.tasks import TaskProtocolError
@@ -57,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--precision", choices=["fp32", "bf16"], help="PEARL: precision of the gradient steps (the YAML key precision)"
     )
-    parser.add_argument("--device", choices=["auto", "cpu", "cuda"], help="torch device (default auto)")
+    parser.add_argument("--device", choices=DEVICES, help="torch device (default auto)")
     parser.add_argument("--progress", action="store_true", help="show a progress bar (tqdm and rich)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue a killed run from its folder")
     parser.add_argument(
