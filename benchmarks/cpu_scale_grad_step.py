@@ -19,7 +19,7 @@ import gymnasium as gym
 import torch as th
 
 from sb3_pearl import PEARL
-from sb3_pearl.experiment import constructor_kwargs, resolve_config
+from sb3_pearl_zoo.experiment import constructor_kwargs, resolve_config
 
 ENV_IDS = ("SocialRL/Racer-v0", "SocialRL/SocialNavigation-v0", "SocialRL/GazeControl-v0")
 PRECISIONS = ("fp32", "bf16")
@@ -39,7 +39,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/benchmarks/cpu_scale_grad_step.json"))
+    parser.add_argument(
+        "--out", type=pathlib.Path, default=pathlib.Path("research/results/benchmarks/cpu_scale_grad_step.json")
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     results = {}

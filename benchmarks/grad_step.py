@@ -24,7 +24,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.logger import configure
 
 from sb3_pearl import PEARL
-from sb3_pearl.buffers import MultiTaskReplayBuffer
+from sb3_pearl.pearl.buffers import MultiTaskReplayBuffer
 
 N_TASKS, META_BATCH, BATCH, CONTEXT, LATENT, N_RBF = 100, 16, 256, 100, 5, 9
 NET_ARCH = [300, 300, 300]

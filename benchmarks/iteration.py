@@ -13,10 +13,10 @@ process (``time.process_time``):
   own layer shapes on this thread;
 - meta-test: the 20 test tasks with the run's protocol (200 exploration steps, one evaluation episode,
   seeded) three ways: today's loop (per task ``adapt`` on one env, then SB3's ``evaluate_policy``,
-  :func:`sb3_pearl.evaluation.adapt_and_evaluate`), :func:`sb3_pearl.evaluate_meta` on one env, and
+  :func:`sb3_pearl.common.evaluation.evaluate_on_tasks`), :func:`sb3_pearl.evaluate_meta` on one env, and
   ``evaluate_meta`` on a VecEnv of 20; all three must give the same returns (up to float rounding).
 
-    python benchmarks/iteration.py [--envs ID ...] [--grad-steps 50] [--out results/benchmarks/iteration.json]
+    python benchmarks/iteration.py [--envs ID ...] [--grad-steps 50] [--out research/results/benchmarks/iteration.json]
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_pearl import PEARL, evaluate_meta
-from sb3_pearl.evaluation import adapt_and_evaluate
-from sb3_pearl.experiment import constructor_kwargs, resolve_config
+from sb3_pearl.common.evaluation import evaluate_on_tasks
 from sb3_pearl.pearl.precision import cpu_model_name
-from sb3_pearl.sac_baselines import EVAL_SEED
+from sb3_pearl_zoo.experiment import constructor_kwargs, resolve_config
+from sb3_pearl_zoo.run_config import EVAL_SEED
 
 ENV_IDS = (
     "SocialRL/GazeControl-v0",
@@ -131,7 +131,7 @@ def benchmark_env(env_id: str, grad_steps: int) -> dict:
     meta_test = {
         "today": cpu_seconds(
             lambda: results.update(
-                today=adapt_and_evaluate(
+                today=evaluate_on_tasks(
                     batched,
                     config.make_env(),
                     test_tasks,
@@ -181,7 +181,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=list(ENV_IDS))
     parser.add_argument("--grad-steps", type=int, default=50, help="gradient steps timed per env")
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/benchmarks/iteration.json"))
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("research/results/benchmarks/iteration.json"))
     args = parser.parse_args()
     th.set_num_threads(1)
     report = {

@@ -6,6 +6,7 @@ components) and :class:`GazeControlNonLinearEnv` (a task is a small random MLP o
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from typing import Any
@@ -14,6 +15,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.config import (
+    build_config,
+    config_error,
+    config_keywords,
+    finite_number,
+    integer_pair,
+    interval,
+    number_pair,
+    one_of,
+    point_in_box,
+    probability,
+    store,
+)
 from envs.rendering import Canvas, check_render_mode
 from envs.weight_tasks import ConvexWeightTasks
 
@@ -100,125 +114,206 @@ def gaze_reward_components(
     return {"vis": vis, "aud": float(aud), "mov": -movement_weight * float(movement)}
 
 
+@dataclasses.dataclass(frozen=True)
+class GazeControlConfig:
+    """The constants of the gaze-control scene (ENVIRONMENTS.md 3 gives the defaults), checked once here.
+
+    Frozen: a config is a value that several envs may share. ``__post_init__`` raises a :class:`ValueError`
+    naming the field and what it allows, and stores each value normalised (floats, ints, tuples; the skeleton
+    template as a tuple of (x, y) tuples), so a config written with YAML lists equals one written with tuples.
+    Change a field with :func:`dataclasses.replace`.
+
+    :param scene_size: (width, height) of the scene.
+    :param fov_size: (width, height) of the field of view.
+    :param pan_step: head displacement along x at ``|a_pan| = 1``.
+    :param tilt_step: head displacement along y at ``|a_tilt| = 1``.
+    :param n_people_range: interval of the number of people per episode (integers, at least 1).
+    :param face_x_range: interval of the face x positions (people stay in it).
+    :param face_y_range: interval of the face y positions (people stay in it).
+    :param body_scale_range: interval of the skeleton scales.
+    :param skeleton_template: landmark offsets from the face, shape (18, 2) (default ``SKELETON_TEMPLATE``).
+    :param jitter_std: standard deviations (x, y) of the per-step jitter.
+    :param walk_probability: probability per step that a standing person starts walking.
+    :param walk_speed: walking speed (scene units per step).
+    :param walk_steps_range: interval of the number of steps of a walk.
+    :param speak_start_probability: silent -> speaking probability per step.
+    :param speak_stop_probability: speaking -> silent probability per step.
+    :param landmark_grid: cells (x, y) of each landmark map over the FOV.
+    :param audio_grid: cells (x, y) of the audio map over the scene.
+    :param movement_weight: the 16 of ``R_mov``.
+    :param movement_penalty: ``"displacement"`` (default) or ``"action"`` (the literal reading).
+    :param face_reward: the 2 of ``2 - exp(-t_p)``.
+    :param speaker_reward: ``R_aud`` per speaker in the FOV.
+    :param unseen_speaker_penalty: ``R_aud`` when people speak but none is in the FOV.
+    :param start_head: the head position at reset (default the scene centre).
+    """
+
+    scene_size: tuple[float, float] = (2.0, 1.0)
+    fov_size: tuple[float, float] = (0.4, 0.3)
+    pan_step: float = 0.16
+    tilt_step: float = 0.11
+    n_people_range: tuple[int, int] = (2, 5)
+    face_x_range: tuple[float, float] = (0.1, 1.9)
+    face_y_range: tuple[float, float] = (0.55, 0.8)
+    body_scale_range: tuple[float, float] = (0.8, 1.2)
+    skeleton_template: tuple[tuple[float, float], ...] | None = None
+    jitter_std: tuple[float, float] = (0.01, 0.003)
+    walk_probability: float = 0.02
+    walk_speed: float = 0.02
+    walk_steps_range: tuple[int, int] = (10, 50)
+    speak_start_probability: float = 0.02
+    speak_stop_probability: float = 0.10
+    landmark_grid: tuple[int, int] = (7, 7)
+    audio_grid: tuple[int, int] = (14, 8)
+    movement_weight: float = MOVEMENT_WEIGHT
+    movement_penalty: str = "displacement"
+    face_reward: float = FACE_REWARD
+    speaker_reward: float = SPEAKER_REWARD
+    unseen_speaker_penalty: float = UNSEEN_SPEAKER_PENALTY
+    start_head: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        """Check every field (the scene and FOV before what must fit in them) and store it normalised."""
+        width, height = number_pair("scene_size", self.scene_size, 0, low_open=True)
+        fov = number_pair("fov_size", self.fov_size, 0, low_open=True)
+        if fov[0] > width or fov[1] > height:
+            requirement = f"two finite numbers in (0, {width:g}] x (0, {height:g}]"
+            raise config_error("fov_size", requirement, self.fov_size, why="the field of view must fit in the scene")
+        head_low, head_high = (fov[0] / 2, fov[1] / 2), (width - fov[0] / 2, height - fov[1] / 2)
+        store(
+            self,
+            scene_size=(width, height),
+            fov_size=fov,
+            pan_step=finite_number("pan_step", self.pan_step, 0),
+            tilt_step=finite_number("tilt_step", self.tilt_step, 0),
+            n_people_range=interval(
+                "n_people_range", self.n_people_range, 1, integers=True, why="a scene needs people"
+            ),
+            face_x_range=interval("face_x_range", self.face_x_range, 0, width, why="inside the scene"),
+            face_y_range=interval("face_y_range", self.face_y_range, 0, height, why="inside the scene"),
+            body_scale_range=interval("body_scale_range", self.body_scale_range, 0, low_open=True),
+            skeleton_template=_skeleton_template(self.skeleton_template),
+            jitter_std=number_pair("jitter_std", self.jitter_std, 0),
+            walk_probability=probability("walk_probability", self.walk_probability),
+            walk_speed=finite_number("walk_speed", self.walk_speed, 0),
+            walk_steps_range=interval("walk_steps_range", self.walk_steps_range, 1, integers=True),
+            speak_start_probability=probability("speak_start_probability", self.speak_start_probability),
+            speak_stop_probability=probability("speak_stop_probability", self.speak_stop_probability),
+            landmark_grid=integer_pair("landmark_grid", self.landmark_grid),
+            audio_grid=integer_pair("audio_grid", self.audio_grid),
+            movement_weight=finite_number("movement_weight", self.movement_weight, 0),
+            movement_penalty=one_of("movement_penalty", self.movement_penalty, MOVEMENT_PENALTIES),
+            face_reward=finite_number("face_reward", self.face_reward),
+            speaker_reward=finite_number("speaker_reward", self.speaker_reward),
+            unseen_speaker_penalty=finite_number("unseen_speaker_penalty", self.unseen_speaker_penalty),
+            start_head=point_in_box(
+                "start_head",
+                self.start_head,
+                head_low,
+                head_high,
+                why="the whole FOV stays in the scene",
+                none_means="the scene centre",
+            ),
+        )
+
+
+def _skeleton_template(template: Any) -> tuple[tuple[float, float], ...] | None:
+    """``None`` (``SKELETON_TEMPLATE``) or finite landmark offsets of ``SKELETON_TEMPLATE``'s shape, as tuples."""
+    if template is None:
+        return None
+    try:
+        offsets = np.array(template, dtype=np.float64)
+    except (TypeError, ValueError):
+        offsets = np.full(0, np.nan)
+    if offsets.shape != SKELETON_TEMPLATE.shape or not np.all(np.isfinite(offsets)):
+        raise ValueError(
+            f"skeleton_template must be finite (x, y) offsets of the {len(LANDMARK_NAMES)} landmarks "
+            f"{LANDMARK_NAMES}, shape {SKELETON_TEMPLATE.shape}; got shape {offsets.shape}."
+        )
+    return tuple((float(x), float(y)) for x, y in offsets)
+
+
+@dataclasses.dataclass(frozen=True)
+class GazeControlNonLinearConfig(GazeControlConfig):
+    """The constants of :class:`GazeControlNonLinearEnv`: the scene's and those of its random reward MLPs.
+
+    :param hidden_layers_range: interval of the number of hidden layers.
+    :param hidden_units_range: interval of the width of each hidden layer.
+    :param sigmoid_probability: probability that a hidden layer's activation is a sigmoid.
+    """
+
+    hidden_layers_range: tuple[int, int] = (1, 3)
+    hidden_units_range: tuple[int, int] = (4, 6)
+    sigmoid_probability: float = 0.75
+
+    def __post_init__(self) -> None:
+        """Check the scene's fields, then the MLPs'."""
+        super().__post_init__()
+        store(
+            self,
+            hidden_layers_range=interval("hidden_layers_range", self.hidden_layers_range, 1, integers=True),
+            hidden_units_range=interval("hidden_units_range", self.hidden_units_range, 1, integers=True),
+            sigmoid_probability=probability("sigmoid_probability", self.sigmoid_probability),
+        )
+
+
 class _GazeControlBase(gym.Env):
-    """The gaze-control scene and dynamics; subclasses define the task family (how components combine)."""
+    """The gaze-control scene and dynamics; subclasses define the task family (how components combine).
+
+    :param render_mode: ``None`` or ``"rgb_array"``.
+    :param config: the constants, of the class's ``config_class`` (default: its defaults).
+    :param overrides: any fields of ``config_class`` as keywords (``n_people_range=(3, 3)``), with the same
+        meanings and defaults; given with ``config``, they replace its fields.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    config_class: type[GazeControlConfig] = GazeControlConfig
 
-    def __init__(
-        self,
-        scene_size: tuple[float, float] = (2.0, 1.0),
-        fov_size: tuple[float, float] = (0.4, 0.3),
-        pan_step: float = 0.16,
-        tilt_step: float = 0.11,
-        n_people_range: tuple[int, int] = (2, 5),
-        face_x_range: tuple[float, float] = (0.1, 1.9),
-        face_y_range: tuple[float, float] = (0.55, 0.8),
-        body_scale_range: tuple[float, float] = (0.8, 1.2),
-        skeleton_template: np.ndarray | None = None,
-        jitter_std: tuple[float, float] = (0.01, 0.003),
-        walk_probability: float = 0.02,
-        walk_speed: float = 0.02,
-        walk_steps_range: tuple[int, int] = (10, 50),
-        speak_start_probability: float = 0.02,
-        speak_stop_probability: float = 0.10,
-        landmark_grid: tuple[int, int] = (7, 7),
-        audio_grid: tuple[int, int] = (14, 8),
-        movement_weight: float = MOVEMENT_WEIGHT,
-        movement_penalty: str = "displacement",
-        face_reward: float = FACE_REWARD,
-        speaker_reward: float = SPEAKER_REWARD,
-        unseen_speaker_penalty: float = UNSEEN_SPEAKER_PENALTY,
-        start_head: tuple[float, float] | None = None,
-        render_mode: str | None = None,
-    ):
-        width, height = (float(v) for v in scene_size)
-        if not (width > 0 and height > 0):
-            raise ValueError(f"scene_size must be two positive numbers, got {scene_size}.")
-        if not (0 < fov_size[0] <= width and 0 < fov_size[1] <= height):
-            raise ValueError(f"fov_size must be positive and fit in the scene {scene_size}, got {fov_size}.")
-        for name, value in (("pan_step", pan_step), ("tilt_step", tilt_step), ("walk_speed", walk_speed)):
-            if not value >= 0:
-                raise ValueError(f"{name} must be >= 0, got {value}.")
-        low, high = n_people_range
-        if int(low) != low or int(high) != high or not 1 <= low <= high:
-            raise ValueError(
-                f"n_people_range must be integers (low, high) with 1 <= low <= high (a scene needs people), "
-                f"got {n_people_range}."
-            )
-        for name, (low_v, high_v), limit in (
-            ("face_x_range", face_x_range, width),
-            ("face_y_range", face_y_range, height),
-        ):
-            if not 0 <= low_v <= high_v <= limit:
-                raise ValueError(
-                    f"{name} must satisfy 0 <= low <= high <= {limit} (inside the scene), got {(low_v, high_v)}."
-                )
-        if not 0 < body_scale_range[0] <= body_scale_range[1]:
-            raise ValueError(f"body_scale_range must satisfy 0 < low <= high, got {body_scale_range}.")
-        template = SKELETON_TEMPLATE if skeleton_template is None else np.array(skeleton_template, dtype=np.float64)
-        if template.shape != SKELETON_TEMPLATE.shape or not np.all(np.isfinite(template)):
-            raise ValueError(
-                f"skeleton_template must be finite (x, y) offsets of the {len(LANDMARK_NAMES)} landmarks "
-                f"{LANDMARK_NAMES}, shape {SKELETON_TEMPLATE.shape}; got shape {template.shape}."
-            )
-        if not (jitter_std[0] >= 0 and jitter_std[1] >= 0):
-            raise ValueError(f"jitter_std must be two numbers >= 0, got {jitter_std}.")
-        if int(walk_steps_range[0]) != walk_steps_range[0] or not 1 <= walk_steps_range[0] <= walk_steps_range[1]:
-            raise ValueError(
-                f"walk_steps_range must be integers (low, high) with 1 <= low <= high, got {walk_steps_range}."
-            )
-        for name, value in (
-            ("walk_probability", walk_probability),
-            ("speak_start_probability", speak_start_probability),
-            ("speak_stop_probability", speak_stop_probability),
-        ):
-            if not 0 <= value <= 1:
-                raise ValueError(f"{name} must be a probability in [0, 1], got {value}.")
-        for name, grid in (("landmark_grid", landmark_grid), ("audio_grid", audio_grid)):
-            if len(grid) != 2 or any(int(g) != g or g < 1 for g in grid):
-                raise ValueError(f"{name} must be two integers >= 1, got {grid}.")
-        if movement_penalty not in MOVEMENT_PENALTIES:
-            raise ValueError(f"movement_penalty must be one of {MOVEMENT_PENALTIES}, got {movement_penalty!r}.")
-        if not movement_weight >= 0:
-            raise ValueError(f"movement_weight must be >= 0, got {movement_weight}.")
+    @config_keywords(GazeControlConfig)
+    def __init__(self, *, render_mode: str | None = None, config: GazeControlConfig | None = None, **overrides: Any):
+        self.config = config = build_config(self.config_class, config, overrides, type(self).__name__)
         check_render_mode(render_mode, self.metadata["render_modes"])
-
-        self.scene_size = np.array([width, height])
-        self.fov_size = np.array(fov_size, dtype=np.float64)
-        self.head_step = np.array([pan_step, tilt_step], dtype=np.float64)
-        self.n_people_range = (int(n_people_range[0]), int(n_people_range[1]))
-        self.face_low = np.array([face_x_range[0], face_y_range[0]], dtype=np.float64)
-        self.face_high = np.array([face_x_range[1], face_y_range[1]], dtype=np.float64)
-        self.body_scale_range = (float(body_scale_range[0]), float(body_scale_range[1]))
-        self.skeleton_template = template
-        self.jitter_std = np.array(jitter_std, dtype=np.float64)
-        self.walk_probability = float(walk_probability)
-        self.walk_speed = float(walk_speed)
-        self.walk_steps_range = (int(walk_steps_range[0]), int(walk_steps_range[1]))
-        self.speak_start_probability = float(speak_start_probability)
-        self.speak_stop_probability = float(speak_stop_probability)
-        self.landmark_grid = (int(landmark_grid[0]), int(landmark_grid[1]))
-        self.audio_grid = (int(audio_grid[0]), int(audio_grid[1]))
-        self.movement_weight = float(movement_weight)
-        self.movement_penalty = movement_penalty
-        self.face_reward = float(face_reward)
-        self.speaker_reward = float(speaker_reward)
-        self.unseen_speaker_penalty = float(unseen_speaker_penalty)
         self.render_mode = render_mode
+        self._read_config(config)
+        self._build_spaces()
+        self._head = self.start_head.copy()
+        self._step_count = 0
+        self.place_people(self.scene_size / 2 * np.array([[1.0, 1.3]]))  # a placeholder scene until reset
+        self._task: Any = None
+        self.set_task(self.sample_tasks(1, seed=0)[0])
+
+    def _read_config(self, config: GazeControlConfig) -> None:
+        """The constants as the arrays the dynamics use."""
+        self.scene_size = np.array(config.scene_size)
+        self.fov_size = np.array(config.fov_size, dtype=np.float64)
+        self.head_step = np.array([config.pan_step, config.tilt_step], dtype=np.float64)
+        self.n_people_range = config.n_people_range
+        self.face_low = np.array([config.face_x_range[0], config.face_y_range[0]], dtype=np.float64)
+        self.face_high = np.array([config.face_x_range[1], config.face_y_range[1]], dtype=np.float64)
+        self.body_scale_range = config.body_scale_range
+        template = config.skeleton_template
+        self.skeleton_template = SKELETON_TEMPLATE if template is None else np.array(template, dtype=np.float64)
+        self.jitter_std = np.array(config.jitter_std, dtype=np.float64)
+        self.walk_probability = config.walk_probability
+        self.walk_speed = config.walk_speed
+        self.walk_steps_range = config.walk_steps_range
+        self.speak_start_probability = config.speak_start_probability
+        self.speak_stop_probability = config.speak_stop_probability
+        self.landmark_grid = config.landmark_grid
+        self.audio_grid = config.audio_grid
+        self.movement_weight = config.movement_weight
+        self.movement_penalty = config.movement_penalty
+        self.face_reward = config.face_reward
+        self.speaker_reward = config.speaker_reward
+        self.unseen_speaker_penalty = config.unseen_speaker_penalty
         # The head (FOV centre) is clipped so that the whole FOV stays in the scene.
         self.head_low = self.fov_size / 2
         self.head_high = self.scene_size - self.fov_size / 2
-        self.start_head = self.scene_size / 2 if start_head is None else np.array(start_head, dtype=np.float64)
-        if (
-            self.start_head.shape != (2,)
-            or np.any(self.start_head < self.head_low)
-            or np.any(self.start_head > self.head_high)
-        ):
-            raise ValueError(
-                f"start_head must be a point in {self.head_low.tolist()}-{self.head_high.tolist()}, got {start_head}."
-            )
+        start = config.start_head
+        self.start_head = self.scene_size / 2 if start is None else np.array(start, dtype=np.float64)
 
+    def _build_spaces(self) -> None:
+        """The observation layout (landmark maps, audio map, head), the spaces and the observation buffer."""
         n_landmarks = len(LANDMARK_NAMES)
         self._landmark_cells = self.landmark_grid[0] * self.landmark_grid[1]
         self._audio_offset = n_landmarks * self._landmark_cells
@@ -229,11 +324,6 @@ class _GazeControlBase(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._landmark_index_base = np.arange(n_landmarks) * self._landmark_cells
         self._observation = np.zeros(self._head_offset + 2, dtype=np.float32)
-        self._head = self.start_head.copy()
-        self._step_count = 0
-        self.place_people(self.scene_size / 2 * np.array([[1.0, 1.3]]))  # a placeholder scene until reset
-        self._task: Any = None
-        self.set_task(self.sample_tasks(1, seed=0)[0])
 
     # -- task family (subclasses) ---------------------------------------------------------------------
     def sample_tasks(self, n: int, seed: int) -> list:
@@ -431,30 +521,11 @@ _DOCSTRING_COMMON = """
 
     Hand-built scenes: :meth:`place_people`; the pure reward: :func:`gaze_reward_components`.
 
-    :param scene_size: (width, height) of the scene.
-    :param fov_size: (width, height) of the field of view.
-    :param pan_step: head displacement along x at ``|a_pan| = 1``.
-    :param tilt_step: head displacement along y at ``|a_tilt| = 1``.
-    :param n_people_range: interval of the number of people per episode (integers, at least 1).
-    :param face_x_range: interval of the face x positions (people stay in it).
-    :param face_y_range: interval of the face y positions (people stay in it).
-    :param body_scale_range: interval of the skeleton scales.
-    :param skeleton_template: landmark offsets from the face, shape (18, 2) (default ``SKELETON_TEMPLATE``).
-    :param jitter_std: standard deviations (x, y) of the per-step jitter.
-    :param walk_probability: probability per step that a standing person starts walking.
-    :param walk_speed: walking speed (scene units per step).
-    :param walk_steps_range: interval of the number of steps of a walk.
-    :param speak_start_probability: silent -> speaking probability per step.
-    :param speak_stop_probability: speaking -> silent probability per step.
-    :param landmark_grid: cells (x, y) of each landmark map over the FOV.
-    :param audio_grid: cells (x, y) of the audio map over the scene.
-    :param movement_weight: the 16 of ``R_mov``.
-    :param movement_penalty: ``"displacement"`` (default) or ``"action"`` (the literal reading).
-    :param face_reward: the 2 of ``2 - exp(-t_p)``.
-    :param speaker_reward: ``R_aud`` per speaker in the FOV.
-    :param unseen_speaker_penalty: ``R_aud`` when people speak but none is in the FOV.
-    :param start_head: the head position at reset (default the scene centre).
-    :param render_mode: ``None`` or ``"rgb_array"``.
+    **Constructor**: each constant above is a keyword argument, a field of the env's ``config_class``
+    (:class:`GazeControlConfig`, or :class:`GazeControlNonLinearConfig` for the non-linear family; documented
+    there, with the defaults of ENVIRONMENTS.md 3), which checks it; ``config=`` gives them all at once, and
+    keywords given with it replace its fields. The env reads its constants from ``self.config``.
+    ``render_mode``: ``None`` or ``"rgb_array"``.
 """
 
 
@@ -493,25 +564,18 @@ class GazeControlNonLinearEnv(_GazeControlBase):
         + _DOCSTRING_COMMON
     )
 
+    config_class = GazeControlNonLinearConfig
+
+    @config_keywords(GazeControlNonLinearConfig)
     def __init__(
-        self,
-        hidden_layers_range: tuple[int, int] = (1, 3),
-        hidden_units_range: tuple[int, int] = (4, 6),
-        sigmoid_probability: float = 0.75,
-        **kwargs: Any,
+        self, *, render_mode: str | None = None, config: GazeControlNonLinearConfig | None = None, **overrides: Any
     ):
-        for name, (low, high) in (
-            ("hidden_layers_range", hidden_layers_range),
-            ("hidden_units_range", hidden_units_range),
-        ):
-            if int(low) != low or int(high) != high or not 1 <= low <= high:
-                raise ValueError(f"{name} must be integers (low, high) with 1 <= low <= high, got {(low, high)}.")
-        if not 0 <= sigmoid_probability <= 1:
-            raise ValueError(f"sigmoid_probability must be a probability in [0, 1], got {sigmoid_probability}.")
-        self.hidden_layers_range = (int(hidden_layers_range[0]), int(hidden_layers_range[1]))
-        self.hidden_units_range = (int(hidden_units_range[0]), int(hidden_units_range[1]))
-        self.sigmoid_probability = float(sigmoid_probability)
-        super().__init__(**kwargs)
+        config = build_config(GazeControlNonLinearConfig, config, overrides, type(self).__name__)
+        # sample_tasks needs these while the scene's constructor draws the first task.
+        self.hidden_layers_range = config.hidden_layers_range
+        self.hidden_units_range = config.hidden_units_range
+        self.sigmoid_probability = config.sigmoid_probability
+        super().__init__(render_mode=render_mode, config=config)
 
     def sample_tasks(self, n: int, seed: int) -> list[dict[str, Any]]:
         """Draw ``n`` random MLPs; a pure function of ``seed``."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -9,6 +10,18 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.config import (
+    boolean,
+    build_config,
+    config_keywords,
+    finite_number,
+    integer,
+    interval,
+    number_pair,
+    one_of,
+    point_in_box,
+    store,
+)
 from envs.rendering import Canvas, check_render_mode
 from envs.social_force import SocialForceModel
 from envs.weight_tasks import ConvexWeightTasks
@@ -115,46 +128,37 @@ def social_navigation_reward_components(
     }
 
 
-class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
-    """A unicycle robot in a 15 m x 10 m room that must reach goals while five humans walk around it.
+_POSITIVE_FIELDS = (
+    "time_step",
+    "robot_radius",
+    "human_radius",
+    "relaxation_time",
+    "repulsion_range",
+    "wall_range",
+    "max_speed_factor",
+    "social_distance",
+    "goal_reach_distance",
+    "human_goal_reach_distance",
+)
+_NON_NEGATIVE_FIELDS = (
+    "max_angular_velocity",
+    "max_linear_velocity",
+    "min_human_separation",
+    "min_robot_separation",
+    "repulsion_strength",
+    "wall_strength",
+    "desired_speed_std",
+    "collision_distance",
+)
 
-    The humans follow the social force model (Helbing & Molnar; :mod:`envs.social_force`) toward random
-    goals, drawing a new goal when within 0.5 m, and avoid each other, the walls and the robot. The robot
-    starts at (14, 5) facing -x; its goal is drawn in the strip ``x in [0, 2]`` and redrawn when the robot
-    comes within 0.5 m. A task weights five reward components (goal progress, collisions, social distance,
-    approach from the front, slow approach), so tasks range from "rush to the goal" to "keep away politely".
 
-    **Observation** ``Box((32,))``:
+@dataclasses.dataclass(frozen=True)
+class SocialNavigationConfig:
+    """The constants of :class:`SocialNavigationEnv`, checked once here (ENVIRONMENTS.md 4 gives the defaults).
 
-    | index  | meaning                                                                        |
-    |--------|--------------------------------------------------------------------------------|
-    | 0-24   | per human ``i`` (5 values at ``5 i``): x, y, vx, vy (m, m/s), heading (rad)    |
-    | 25-26  | robot x, y (m)                                                                 |
-    | 27     | robot heading (rad, in [-pi, pi])                                              |
-    | 28-29  | robot linear velocity (m/s) and angular velocity (rad/s) of the last action    |
-    | 30-31  | robot goal x, y (m)                                                            |
-
-    With ``observation="scaled"`` the same quantities come as ``Box(-1, 1, (38,))``: every heading as
-    its (cos, sin) pair in its place (per human x, y, vx, vy, cos, sin; then robot x, y, cos, sin, linear
-    and angular velocity, goal x, y), every other value mapped linearly from its bounds above to [-1, 1].
-    The raw layout mixes 15 m positions, 15 rad/s and a heading that jumps at +-pi; SAC told the
-    goal-only task reaches goals with the scaled one and stays at the static robot's level with the raw
-    one (``experiments/nav_sac_probe.py``), so the hyperparameter files train on ``scaled``.
-
-    **Action** ``Box(-1, 1, (2,))``: (angular, linear), rescaled to [-15, 15] rad/s and [-2, 2] m/s.
-    ``heading += omega dt``, then ``position += v dt (cos, sin)``, kept inside the room.
-
-    **Reward components** (``info["reward_components"]``; see :func:`social_navigation_reward_components`):
-    ``goal = 1 - d(robot, goal) / 18.03``; ``collision = -1`` if a human is within 0.6 m, else 0;
-    ``social = min_i d_i / 1.2 - 1``; ``approach`` and ``velocity`` from the angles ``theta_i`` between each
-    human's heading and the direction to the robot (threshold 60 degrees). Distances are centre to centre.
-    ``info["goals_reached"]`` counts the robot's goals reached in the episode.
-
-    **Episode end**: never terminates (collisions are penalised, not fatal); ``gym.make`` truncates after 500
-    steps.
-
-    **Task**: the weights of (goal, collision, social, approach, velocity), a float array of shape (5,);
-    ``sample_tasks`` draws them uniformly on the simplex. The task persists across ``reset``.
+    Frozen: a config is a value that several envs may share. ``__post_init__`` raises a :class:`ValueError`
+    naming the field and what it allows, and stores each value normalised (floats, ints, tuples), so a config
+    written with YAML lists equals one written with tuples. Change a field with :func:`dataclasses.replace`.
 
     :param room_size: (W, H) of the room (m).
     :param time_step: seconds per step.
@@ -191,165 +195,214 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
     :param goal_distance_scale: ``D`` (m); ``None`` uses the room's diagonal (18.03 m).
     :param clip_social: cap the social component at 0.
     :param observation: ``"raw"`` (the 32 values in their units) or ``"scaled"`` (38 values in [-1, 1]).
+    """
+
+    room_size: tuple[float, float] = ROOM_SIZE
+    time_step: float = 0.1
+    robot_radius: float = 0.3
+    robot_start: tuple[float, float] = (14.0, 5.0)
+    robot_start_heading: float = math.pi
+    max_angular_velocity: float = 15.0
+    max_linear_velocity: float = 2.0
+    goal_x_range: tuple[float, float] = (0.0, 2.0)
+    goal_y_range: tuple[float, float] = (0.0, 10.0)
+    goal_reach_distance: float = 0.5
+    n_humans: int = 5
+    human_radius: float = 0.3
+    min_human_separation: float = 1.0
+    min_robot_separation: float = 1.5
+    human_goal_margin: float = 0.5
+    human_goal_reach_distance: float = 0.5
+    relaxation_time: float = 0.5
+    repulsion_strength: float = 2.1
+    repulsion_range: float = 0.3
+    interaction_horizon: float | None = None
+    wall_strength: float = 10.0
+    wall_range: float = 0.2
+    fov_angle: float = 100.0
+    out_of_view_weight: float = 0.5
+    desired_speed_mean: float = 1.34
+    desired_speed_std: float = 0.26
+    desired_speed_range: tuple[float, float] = (0.6, 1.8)
+    max_speed_factor: float = 1.3
+    collision_distance: float = COLLISION_DISTANCE
+    social_distance: float = SOCIAL_DISTANCE
+    approach_angle: float = APPROACH_ANGLE_DEGREES
+    goal_distance_scale: float | None = None
+    clip_social: bool = False
+    observation: str = "raw"
+
+    def __post_init__(self) -> None:
+        """Check every field (in dependency order: the room and radii before what must fit in them) and
+        store it normalised."""
+        width, height = number_pair("room_size", self.room_size, 0, low_open=True)
+        store(
+            self, room_size=(width, height), n_humans=integer("n_humans", self.n_humans, why="the scene needs humans")
+        )
+        store(self, **{name: finite_number(name, getattr(self, name), 0, low_open=True) for name in _POSITIVE_FIELDS})
+        store(self, **{name: finite_number(name, getattr(self, name), 0) for name in _NON_NEGATIVE_FIELDS})
+        radius = self.robot_radius
+        store(
+            self,
+            robot_start=point_in_box(
+                "robot_start",
+                self.robot_start,
+                (radius, radius),
+                (width - radius, height - radius),
+                why="inside the room, robot_radius from the walls",
+            ),
+            robot_start_heading=finite_number("robot_start_heading", self.robot_start_heading),
+            goal_x_range=interval("goal_x_range", self.goal_x_range, 0, width, why="inside the room"),
+            goal_y_range=interval("goal_y_range", self.goal_y_range, 0, height, why="inside the room"),
+            human_goal_margin=finite_number(
+                "human_goal_margin",
+                self.human_goal_margin,
+                0,
+                min(width, height) / 2,
+                high_open=True,
+                why=f"human goals must fit in the {width:g} m x {height:g} m room",
+            ),
+            interaction_horizon=finite_number(
+                "interaction_horizon", self.interaction_horizon, 0, none_means="time_step"
+            ),
+            fov_angle=finite_number("fov_angle", self.fov_angle, 0, 180, low_open=True, unit="degrees"),
+            out_of_view_weight=finite_number("out_of_view_weight", self.out_of_view_weight, 0, 1),
+            desired_speed_mean=finite_number("desired_speed_mean", self.desired_speed_mean),
+            desired_speed_range=interval("desired_speed_range", self.desired_speed_range, 0, low_open=True),
+            approach_angle=finite_number(
+                "approach_angle", self.approach_angle, 0, 180, low_open=True, high_open=True, unit="degrees"
+            ),
+            goal_distance_scale=finite_number(
+                "goal_distance_scale", self.goal_distance_scale, 0, low_open=True, none_means="the room's diagonal"
+            ),
+            clip_social=boolean("clip_social", self.clip_social),
+            observation=one_of("observation", self.observation, OBSERVATION_KINDS),
+        )
+
+
+class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
+    """A unicycle robot in a 15 m x 10 m room that must reach goals while five humans walk around it.
+
+    The humans follow the social force model (Helbing & Molnar; :mod:`envs.social_force`) toward random
+    goals, drawing a new goal when within 0.5 m, and avoid each other, the walls and the robot. The robot
+    starts at (14, 5) facing -x; its goal is drawn in the strip ``x in [0, 2]`` and redrawn when the robot
+    comes within 0.5 m. A task weights five reward components (goal progress, collisions, social distance,
+    approach from the front, slow approach), so tasks range from "rush to the goal" to "keep away politely".
+
+    **Observation** ``Box((32,))``:
+
+    | index  | meaning                                                                        |
+    |--------|--------------------------------------------------------------------------------|
+    | 0-24   | per human ``i`` (5 values at ``5 i``): x, y, vx, vy (m, m/s), heading (rad)    |
+    | 25-26  | robot x, y (m)                                                                 |
+    | 27     | robot heading (rad, in [-pi, pi])                                              |
+    | 28-29  | robot linear velocity (m/s) and angular velocity (rad/s) of the last action    |
+    | 30-31  | robot goal x, y (m)                                                            |
+
+    With ``observation="scaled"`` the same quantities come as ``Box(-1, 1, (38,))``: every heading as
+    its (cos, sin) pair in its place (per human x, y, vx, vy, cos, sin; then robot x, y, cos, sin, linear
+    and angular velocity, goal x, y), every other value mapped linearly from its bounds above to [-1, 1].
+    The raw layout mixes 15 m positions, 15 rad/s and a heading that jumps at +-pi; SAC told the
+    goal-only task reaches goals with the scaled one and stays at the static robot's level with the raw
+    one (``research/experiments/nav_sac_probe.py``), so the hyperparameter files train on ``scaled``.
+
+    **Action** ``Box(-1, 1, (2,))``: (angular, linear), rescaled to [-15, 15] rad/s and [-2, 2] m/s.
+    ``heading += omega dt``, then ``position += v dt (cos, sin)``, kept inside the room.
+
+    **Reward components** (``info["reward_components"]``; see :func:`social_navigation_reward_components`):
+    ``goal = 1 - d(robot, goal) / 18.03``; ``collision = -1`` if a human is within 0.6 m, else 0;
+    ``social = min_i d_i / 1.2 - 1``; ``approach`` and ``velocity`` from the angles ``theta_i`` between each
+    human's heading and the direction to the robot (threshold 60 degrees). Distances are centre to centre.
+    ``info["goals_reached"]`` counts the robot's goals reached in the episode.
+
+    **Episode end**: never terminates (collisions are penalised, not fatal); ``gym.make`` truncates after 500
+    steps.
+
+    **Task**: the weights of (goal, collision, social, approach, velocity), a float array of shape (5,);
+    ``sample_tasks`` draws them uniformly on the simplex. The task persists across ``reset``.
+
+    **Constructor**: each constant is a keyword argument, a field of :class:`SocialNavigationConfig` (documented
+    there, with the defaults of ENVIRONMENTS.md 4), which checks it; ``config=`` gives them all at once. The
+    env reads its constants from ``self.config``.
+
     :param render_mode: ``None`` or ``"rgb_array"``.
+    :param config: the constants as a :class:`SocialNavigationConfig` (default: its defaults).
+    :param overrides: any fields of :class:`SocialNavigationConfig` as keywords (``n_humans=3``), with the
+        same meanings and defaults; given with ``config``, they replace its fields.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    config_class = SocialNavigationConfig
 
+    @config_keywords(SocialNavigationConfig)
     def __init__(
-        self,
-        room_size: tuple[float, float] = ROOM_SIZE,
-        time_step: float = 0.1,
-        robot_radius: float = 0.3,
-        robot_start: tuple[float, float] = (14.0, 5.0),
-        robot_start_heading: float = math.pi,
-        max_angular_velocity: float = 15.0,
-        max_linear_velocity: float = 2.0,
-        goal_x_range: tuple[float, float] = (0.0, 2.0),
-        goal_y_range: tuple[float, float] = (0.0, 10.0),
-        goal_reach_distance: float = 0.5,
-        n_humans: int = 5,
-        human_radius: float = 0.3,
-        min_human_separation: float = 1.0,
-        min_robot_separation: float = 1.5,
-        human_goal_margin: float = 0.5,
-        human_goal_reach_distance: float = 0.5,
-        relaxation_time: float = 0.5,
-        repulsion_strength: float = 2.1,
-        repulsion_range: float = 0.3,
-        interaction_horizon: float | None = None,
-        wall_strength: float = 10.0,
-        wall_range: float = 0.2,
-        fov_angle: float = 100.0,
-        out_of_view_weight: float = 0.5,
-        desired_speed_mean: float = 1.34,
-        desired_speed_std: float = 0.26,
-        desired_speed_range: tuple[float, float] = (0.6, 1.8),
-        max_speed_factor: float = 1.3,
-        collision_distance: float = COLLISION_DISTANCE,
-        social_distance: float = SOCIAL_DISTANCE,
-        approach_angle: float = APPROACH_ANGLE_DEGREES,
-        goal_distance_scale: float | None = None,
-        clip_social: bool = False,
-        observation: str = "raw",
-        render_mode: str | None = None,
+        self, *, render_mode: str | None = None, config: SocialNavigationConfig | None = None, **overrides: Any
     ):
-        width, height = (float(v) for v in room_size)
-        if not (width > 0 and height > 0):
-            raise ValueError(f"room_size must be two positive numbers, got {room_size}.")
-        if int(n_humans) != n_humans or n_humans < 1:
-            raise ValueError(f"n_humans must be an integer >= 1 (the scene needs humans), got {n_humans}.")
-        positive = {
-            "time_step": time_step,
-            "robot_radius": robot_radius,
-            "human_radius": human_radius,
-            "relaxation_time": relaxation_time,
-            "repulsion_range": repulsion_range,
-            "wall_range": wall_range,
-            "max_speed_factor": max_speed_factor,
-            "social_distance": social_distance,
-            "goal_reach_distance": goal_reach_distance,
-            "human_goal_reach_distance": human_goal_reach_distance,
-        }
-        non_negative = {
-            "max_angular_velocity": max_angular_velocity,
-            "max_linear_velocity": max_linear_velocity,
-            "min_human_separation": min_human_separation,
-            "min_robot_separation": min_robot_separation,
-            "human_goal_margin": human_goal_margin,
-            "repulsion_strength": repulsion_strength,
-            "wall_strength": wall_strength,
-            "desired_speed_std": desired_speed_std,
-            "collision_distance": collision_distance,
-        }
-        for name, value in positive.items():
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value}.")
-        for name, value in non_negative.items():
-            if not value >= 0:
-                raise ValueError(f"{name} must be >= 0, got {value}.")
-        for name, (low, high), limit in (("goal_x_range", goal_x_range, width), ("goal_y_range", goal_y_range, height)):
-            if not 0 <= low <= high <= limit:
-                raise ValueError(
-                    f"{name} must satisfy 0 <= low <= high <= {limit} (inside the room), got {(low, high)}."
-                )
-        if not 2 * human_goal_margin < min(width, height):
-            raise ValueError(f"human_goal_margin {human_goal_margin} leaves no room for goals in a {room_size} room.")
-        if not 0 < desired_speed_range[0] <= desired_speed_range[1]:
-            raise ValueError(f"desired_speed_range must satisfy 0 < low <= high, got {desired_speed_range}.")
-        if not 0 < fov_angle <= 180:
-            raise ValueError(f"fov_angle must be in (0, 180] degrees, got {fov_angle}.")
-        if not 0 < approach_angle < 180:
-            raise ValueError(f"approach_angle must be in (0, 180) degrees, got {approach_angle}.")
-        if not 0 <= out_of_view_weight <= 1:
-            raise ValueError(f"out_of_view_weight must be in [0, 1], got {out_of_view_weight}.")
-        start = np.array(robot_start, dtype=np.float64)
-        if (
-            start.shape != (2,)
-            or np.any(start < robot_radius)
-            or np.any(start > np.array([width, height]) - robot_radius)
-        ):
-            raise ValueError(
-                f"robot_start must be a point inside the room (robot radius from the walls), got {robot_start}."
-            )
-        if goal_distance_scale is not None and not goal_distance_scale > 0:
-            raise ValueError(f"goal_distance_scale must be > 0 or None (the room diagonal), got {goal_distance_scale}.")
-        if interaction_horizon is not None and not interaction_horizon >= 0:
-            raise ValueError(f"interaction_horizon must be >= 0 or None (time_step), got {interaction_horizon}.")
-        if observation not in OBSERVATION_KINDS:
-            raise ValueError(f"observation must be one of {', '.join(OBSERVATION_KINDS)}, got {observation!r}.")
+        self.config = config = build_config(self.config_class, config, overrides, type(self).__name__)
         check_render_mode(render_mode, self.metadata["render_modes"])
-
-        self.room_size = np.array([width, height])
-        self.time_step = float(time_step)
-        self.robot_radius = float(robot_radius)
-        self.robot_start = start
-        self.robot_start_heading = float(robot_start_heading)
-        self.max_velocities = np.array([max_angular_velocity, max_linear_velocity], dtype=np.float64)
-        self.goal_low = np.array([goal_x_range[0], goal_y_range[0]], dtype=np.float64)
-        self.goal_high = np.array([goal_x_range[1], goal_y_range[1]], dtype=np.float64)
-        self.goal_reach_distance = float(goal_reach_distance)
-        self.n_humans = int(n_humans)
-        self.human_radius = float(human_radius)
-        self.min_human_separation = float(min_human_separation)
-        self.min_robot_separation = float(min_robot_separation)
-        self.human_goal_margin = float(human_goal_margin)
-        self.human_goal_reach_distance = float(human_goal_reach_distance)
-        self.desired_speed_mean = float(desired_speed_mean)
-        self.desired_speed_std = float(desired_speed_std)
-        self.desired_speed_range = (float(desired_speed_range[0]), float(desired_speed_range[1]))
-        self.collision_distance = float(collision_distance)
-        self.social_distance = float(social_distance)
-        self.approach_angle = math.radians(approach_angle)
-        self.goal_distance_scale = float(
-            np.hypot(width, height) if goal_distance_scale is None else goal_distance_scale
-        )
-        self.clip_social = bool(clip_social)
         self.render_mode = render_mode
+        self._read_config(config)
+        self._build_spaces(config)
+        self._goals_reached = 0
+        self._reset_state(np.random.default_rng(0))
+        self.set_task(self.sample_tasks(1, seed=0)[0])
+
+    def _read_config(self, config: SocialNavigationConfig) -> None:
+        """The constants as the arrays and units the dynamics use, and the humans' social force model."""
+        width, height = config.room_size
+        self.room_size = np.array([width, height])
+        self.time_step = config.time_step
+        self.robot_radius = config.robot_radius
+        self.robot_start = np.array(config.robot_start, dtype=np.float64)
+        self.robot_start_heading = config.robot_start_heading
+        self.max_velocities = np.array([config.max_angular_velocity, config.max_linear_velocity], dtype=np.float64)
+        self.goal_low = np.array([config.goal_x_range[0], config.goal_y_range[0]], dtype=np.float64)
+        self.goal_high = np.array([config.goal_x_range[1], config.goal_y_range[1]], dtype=np.float64)
+        self.goal_reach_distance = config.goal_reach_distance
+        self.n_humans = config.n_humans
+        self.human_radius = config.human_radius
+        self.min_human_separation = config.min_human_separation
+        self.min_robot_separation = config.min_robot_separation
+        self.human_goal_margin = config.human_goal_margin
+        self.human_goal_reach_distance = config.human_goal_reach_distance
+        self.desired_speed_mean = config.desired_speed_mean
+        self.desired_speed_std = config.desired_speed_std
+        self.desired_speed_range = config.desired_speed_range
+        self.collision_distance = config.collision_distance
+        self.social_distance = config.social_distance
+        self.approach_angle = math.radians(config.approach_angle)
+        scale = config.goal_distance_scale
+        self.goal_distance_scale = float(np.hypot(width, height) if scale is None else scale)
+        self.clip_social = config.clip_social
+        horizon = config.interaction_horizon
         self.crowd = SocialForceModel(
             room_size=(width, height),
-            time_step=self.time_step,
-            relaxation_time=relaxation_time,
-            repulsion_strength=repulsion_strength,
-            repulsion_range=repulsion_range,
-            interaction_horizon=self.time_step if interaction_horizon is None else interaction_horizon,
-            wall_strength=wall_strength,
-            wall_range=wall_range,
-            fov_angle=math.radians(fov_angle),
-            out_of_view_weight=out_of_view_weight,
-            max_speed_factor=max_speed_factor,
+            time_step=config.time_step,
+            relaxation_time=config.relaxation_time,
+            repulsion_strength=config.repulsion_strength,
+            repulsion_range=config.repulsion_range,
+            interaction_horizon=config.time_step if horizon is None else horizon,
+            wall_strength=config.wall_strength,
+            wall_range=config.wall_range,
+            fov_angle=math.radians(config.fov_angle),
+            out_of_view_weight=config.out_of_view_weight,
+            max_speed_factor=config.max_speed_factor,
         )
 
-        max_human_speed = max_speed_factor * self.desired_speed_range[1]
+    def _build_spaces(self, config: SocialNavigationConfig) -> None:
+        """The observation bounds and encoding, the spaces and the observation buffer."""
+        width, height = config.room_size
+        max_human_speed = config.max_speed_factor * config.desired_speed_range[1]
+        max_linear, max_angular = config.max_linear_velocity, config.max_angular_velocity
         human_low = np.array([0.0, 0.0, -max_human_speed, -max_human_speed, -np.pi])
         human_high = np.array([width, height, max_human_speed, max_human_speed, np.pi])
-        robot_low = np.array([0.0, 0.0, -np.pi, -max_linear_velocity, -max_angular_velocity, 0.0, 0.0])
-        robot_high = np.array([width, height, np.pi, max_linear_velocity, max_angular_velocity, width, height])
+        robot_low = np.array([0.0, 0.0, -np.pi, -max_linear, -max_angular, 0.0, 0.0])
+        robot_high = np.array([width, height, np.pi, max_linear, max_angular, width, height])
         low = np.concatenate([np.tile(human_low, self.n_humans), robot_low]).astype(np.float32)
         high = np.concatenate([np.tile(human_high, self.n_humans), robot_high]).astype(np.float32)
-        self.observation_kind = observation
+        self.observation_kind = config.observation
         self._observation_low, self._observation_high = low, high
-        if observation == "scaled":
+        if config.observation == "scaled":
             self._scaling = ObservationScaling(low, high, heading_indices(self.n_humans))
             self.observation_space = spaces.Box(-1.0, 1.0, shape=(self._scaling.size,), dtype=np.float32)
         else:
@@ -357,9 +410,6 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._observation = np.zeros(len(low), dtype=np.float32)
         self._human_block = self._observation[: HUMAN_FEATURES * self.n_humans].reshape(self.n_humans, HUMAN_FEATURES)
-        self._goals_reached = 0
-        self._reset_state(np.random.default_rng(0))
-        self.set_task(self.sample_tasks(1, seed=0)[0])
 
     # -- task protocol -------------------------------------------------------------------------------
     task_components = COMPONENT_NAMES

@@ -10,7 +10,7 @@
 # and less initial action noise (learning_rate 3e-3, log_std_init -0.5). They were picked from a scratch
 # comparison when MAML-PPO was written (not in the repository: the defaults needed 480,000 point-robot
 # steps for an adapted -10.2, these settings 80,000); with them the point robot's cpu-scale run
-# (train.py --algo maml_ppo) reaches -10.79 at 80,000 steps (results/onpolicy/).
+# (train.py --algo maml_ppo) reaches -10.79 at 80,000 steps (research/results/onpolicy/).
 default:
   policy: MlpPolicy
   policy_kwargs:

@@ -4,7 +4,7 @@
 SocialRL/PointRobot-v0:
   task_blind: -15.9   # hand-written policy that drives to the origin, the best without the task
   oracle: -6.4        # hand-written policy that drives to the goal
-  source: python scripts/reference_policies.py (docs/environments.md)
+  source: python -m research.scripts.reference_policies (docs/environments.md)
 SocialRL/Racer-v0:
   task_blind: 52.0
   oracle: 68.7

@@ -173,7 +173,7 @@ def test_estimates_of_one_exploration_share_it_and_online_follows_the_posterior(
 
 
 def test_scoring_several_estimates_gives_each_one_its_own_meta_test(trained_model):
-    from sb3_pearl.evaluation import evaluate_meta_estimates
+    from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
 
     settings = dict(n_explore_steps=30, n_eval_episodes=1, seed=3)
     tasks = trained_model.test_tasks
@@ -189,7 +189,7 @@ def test_the_meta_test_callback_saves_every_estimate_and_the_plots_read_each(tra
     from stable_baselines3.common.callbacks import CallbackList
 
     from sb3_pearl import MetaEvalCallback
-    from sb3_pearl.plots.runs import PlotError, load_evaluations
+    from sb3_pearl_zoo.plots.runs import PlotError, load_evaluations
 
     callback = MetaEvalCallback(
         make_vec_env(ENV_ID, n_envs=5),

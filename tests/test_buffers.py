@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_pearl.buffers import MultiTaskReplayBuffer
+from sb3_pearl.pearl.buffers import MultiTaskReplayBuffer
 
 OBS_SPACE = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float32)
 ACTION_SPACE = spaces.Box(-1, 1, shape=(2,), dtype=np.float32)

@@ -4,7 +4,7 @@ import pytest
 import torch as th
 from torch.distributions import Normal, kl_divergence
 
-from sb3_pearl.encoder import VARIANCE_FLOOR, ContextEncoder, kl_to_standard_normal, product_of_gaussians
+from sb3_pearl.pearl.encoder import VARIANCE_FLOOR, ContextEncoder, kl_to_standard_normal, product_of_gaussians
 
 
 def test_product_of_two_gaussians_matches_closed_form():

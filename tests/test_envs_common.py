@@ -1,7 +1,10 @@
-"""Checks shared by every registered ``SocialRL/*`` environment: API, spaces, seeding, task protocol, rendering."""
+"""Checks shared by every registered ``SocialRL/*`` environment: API, spaces, seeding, task protocol, rendering;
+then the env configs: the checkers of ``envs.config`` and how the configured envs take their constants."""
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import pickle
 import warnings
 
@@ -13,7 +16,10 @@ from gymnasium.utils.env_checker import check_env as gymnasium_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import envs
-from sb3_pearl.tasks import check_task_protocol
+from envs import config as checks
+from envs.gaze_control import GazeControlConfig, GazeControlEnv, GazeControlNonLinearConfig, GazeControlNonLinearEnv
+from envs.social_navigation import SocialNavigationConfig, SocialNavigationEnv
+from sb3_pearl.common.tasks import check_task_protocol
 
 ENV_IDS = sorted(envs._ENVIRONMENTS)
 EPISODE_STEPS = {env_id: steps for env_id, (_, steps) in envs._ENVIRONMENTS.items()}
@@ -152,3 +158,164 @@ def test_unknown_render_mode_is_rejected(env_id):
     env_class = load_env_creator(envs._ENVIRONMENTS[env_id][0])
     with pytest.raises(ValueError, match="render_mode"):
         env_class(render_mode="human")
+
+
+# -- the checkers of envs.config ----------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("check", "expected"),
+    [
+        (lambda: checks.finite_number("x", 3), 3.0),
+        (lambda: checks.finite_number("x", np.float32(0.5), 0, 1), 0.5),
+        (lambda: checks.finite_number("x", None, 0, none_means="the default"), None),
+        (lambda: checks.probability("p", 1), 1.0),
+        (lambda: checks.integer("n", 5.0), 5),
+        (lambda: checks.integer("n", np.int64(0), 0), 0),
+        (lambda: checks.number_pair("size", [15, 10], 0, low_open=True), (15.0, 10.0)),
+        (lambda: checks.integer_pair("grid", np.array([7.0, 7.0])), (7, 7)),
+        (lambda: checks.interval("range", [0, 2], 0, 15), (0.0, 2.0)),
+        (lambda: checks.interval("range", (2.0, 5.0), 1, integers=True), (2, 5)),
+        (lambda: checks.point_in_box("start", [14, 5], (0.3, 0.3), (14.7, 9.7)), (14.0, 5.0)),
+        (lambda: checks.one_of("kind", "raw", ("raw", "scaled")), "raw"),
+        (lambda: checks.boolean("flag", np.bool_(True)), True),
+    ],
+)
+def test_checkers_return_the_value_normalised(check, expected):
+    value = check()
+    assert value == expected and type(value) is type(expected)
+    if isinstance(value, tuple):
+        assert [type(v) for v in value] == [type(v) for v in expected]
+
+
+@pytest.mark.parametrize(
+    ("check", "message"),
+    [
+        (lambda: checks.finite_number("x", float("nan")), "x must be a finite number, got nan."),
+        (lambda: checks.finite_number("x", True), "x must be a finite number, got True."),
+        (lambda: checks.finite_number("x", "1"), "x must be a finite number, got '1'."),
+        (lambda: checks.finite_number("x", 0.0, 0, low_open=True), "x must be a finite number > 0, got 0.0."),
+        (lambda: checks.finite_number("x", -1, 0), "x must be a finite number >= 0, got -1."),
+        (
+            lambda: checks.finite_number("angle", 200, 0, 180, low_open=True, unit="degrees"),
+            "angle must be a finite number in (0, 180] degrees, got 200.",
+        ),
+        (
+            lambda: checks.finite_number("scale", 0, 0, low_open=True, none_means="the diagonal"),
+            "scale must be a finite number > 0 or None (the diagonal), got 0.",
+        ),
+        (lambda: checks.probability("p", 1.5), "p must be a probability in [0, 1], got 1.5."),
+        (
+            lambda: checks.integer("n", 2.5, why="the scene needs humans"),
+            "n must be an integer >= 1 (the scene needs humans), got 2.5.",
+        ),
+        (lambda: checks.integer("n", True), "n must be an integer >= 1, got True."),
+        (lambda: checks.number_pair("size", (1.0,), 0), "size must be two finite numbers >= 0, got (1.0,)."),
+        (lambda: checks.number_pair("size", "ab"), "size must be two finite numbers, got 'ab'."),
+        (lambda: checks.integer_pair("grid", (0, 7)), "grid must be two integers >= 1, got (0, 7)."),
+        (
+            lambda: checks.interval("range", (0, 20), 0, 15, why="inside the room"),
+            "range must be finite numbers (low, high) with 0 <= low <= high <= 15 (inside the room), got (0, 20).",
+        ),
+        (
+            lambda: checks.interval("range", (1, 0.5), 0, low_open=True),
+            "range must be finite numbers (low, high) with 0 < low <= high, got (1, 0.5).",
+        ),
+        (
+            lambda: checks.interval("range", (1, 2.5), 1, integers=True),
+            "range must be integers (low, high) with 1 <= low <= high, got (1, 2.5).",
+        ),
+        (
+            lambda: checks.point_in_box("start", (20, 5), (0, 0), (15, 10)),
+            "start must be a point (x, y) in [0, 15] x [0, 10], got (20, 5).",
+        ),
+        (lambda: checks.one_of("kind", "x", ("raw", "scaled")), "kind must be one of raw, scaled, got 'x'."),
+        (lambda: checks.boolean("flag", "false"), "flag must be True or False, got 'false'."),
+    ],
+)
+def test_checkers_say_what_was_wrong_and_what_is_allowed(check, message):
+    with pytest.raises(ValueError) as error:
+        check()
+    assert str(error.value) == message
+
+
+# -- the configured envs ------------------------------------------------------------------------------------
+# (env id, env class, config class, some non-default constants)
+CONFIGURED = [
+    (
+        "SocialRL/SocialNavigation-v0",
+        SocialNavigationEnv,
+        SocialNavigationConfig,
+        {"n_humans": 3, "observation": "scaled", "clip_social": True, "goal_y_range": [2, 8]},
+    ),
+    (
+        "SocialRL/GazeControl-v0",
+        GazeControlEnv,
+        GazeControlConfig,
+        {"n_people_range": [3, 4], "movement_penalty": "action", "landmark_grid": (5, 6)},
+    ),
+    (
+        "SocialRL/GazeControlNonLinear-v0",
+        GazeControlNonLinearEnv,
+        GazeControlNonLinearConfig,
+        {"hidden_layers_range": (2, 2), "sigmoid_probability": 0.3, "jitter_std": (0.02, 0.0)},
+    ),
+]
+
+
+@pytest.fixture(params=CONFIGURED, ids=[env_id for env_id, *_ in CONFIGURED])
+def configured(request):
+    return request.param
+
+
+def test_the_constructor_takes_exactly_the_config_fields_with_the_config_defaults(configured):
+    env_id, env_class, config_class, _ = configured
+    assert load_env_creator(envs._ENVIRONMENTS[env_id][0]) is env_class
+    # What gymnasium.make and the training scripts' env_arguments see: the class's signature.
+    parameters = inspect.signature(env_class).parameters
+    fields = dataclasses.fields(config_class)
+    assert list(parameters) == [field.name for field in fields] + ["render_mode", "config"]
+    assert all(parameter.kind is inspect.Parameter.KEYWORD_ONLY for parameter in parameters.values())
+    defaults = config_class()
+    for field in fields:
+        assert parameters[field.name].default == field.default == getattr(defaults, field.name), field.name
+    assert parameters["render_mode"].default is None and parameters["config"].default is None
+    assert env_class().config == defaults
+
+
+def test_an_env_built_from_a_config_equals_one_built_from_keywords(configured):
+    env_id, env_class, config_class, constants = configured
+    from_keywords = env_class(**constants)
+    config = config_class(**constants)
+    from_config = env_class(config=config)
+    through_make = gym.make(env_id, config=config)
+    overriding = env_class(config=config_class(), **constants)  # keywords replace the config's fields
+    for env in (from_config, through_make.unwrapped, overriding):
+        assert env.config == from_keywords.config == config
+    assert from_config.config is config
+    assert tasks_equal(from_keywords.sample_tasks(3, seed=4), from_config.sample_tasks(3, seed=4))
+    expected = rollout(from_keywords, seed=6, n_steps=40)
+    for env in (from_config, through_make, overriding):
+        observations, rewards = rollout(env, seed=6, n_steps=40)
+        np.testing.assert_array_equal(observations, expected[0])
+        np.testing.assert_array_equal(rewards, expected[1])
+    assert not np.array_equal(expected[0], rollout(env_class(), seed=6, n_steps=40)[0])
+
+
+def test_configs_are_frozen_normalised_values(configured):
+    _, _, config_class, constants = configured
+    config = config_class(**constants)
+    name = next(iter(constants))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(config, name, constants[name])
+    as_lists = {key: list(value) if isinstance(value, tuple) else value for key, value in constants.items()}
+    assert config_class(**as_lists) == config and hash(config_class(**as_lists)) == hash(config)
+    assert dataclasses.replace(config, **{name: getattr(config_class(), name)}) != config
+    assert pickle.loads(pickle.dumps(config)) == config
+
+
+def test_a_config_of_another_class_or_an_unknown_keyword_is_refused(configured):
+    _, env_class, config_class, _ = configured
+    other = GazeControlConfig() if config_class is not GazeControlConfig else GazeControlNonLinearConfig()
+    with pytest.raises(TypeError, match=f"config must be a {config_class.__name__}, got {type(other).__name__}"):
+        env_class(config=other)
+    with pytest.raises(TypeError, match=r"unexpected keyword arguments \['n_robots'\]"):
+        env_class(n_robots=2)

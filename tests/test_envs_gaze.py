@@ -1,6 +1,9 @@
-"""Gaze control: reward components on hand-built scenes, landmark and audio maps, task families, errors."""
+"""Gaze control: reward components on hand-built scenes, landmark and audio maps, task families, the configs
+and errors."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -8,7 +11,9 @@ import pytest
 from envs.gaze_control import (
     LANDMARK_NAMES,
     SKELETON_TEMPLATE,
+    GazeControlConfig,
     GazeControlEnv,
+    GazeControlNonLinearConfig,
     GazeControlNonLinearEnv,
     gaze_reward_components,
 )
@@ -205,17 +210,134 @@ def test_non_linear_set_task_checks_the_layer_shapes():
         ({"movement_penalty": "norm"}, "movement_penalty"),
         ({"start_head": (0.0, 0.0)}, "start_head"),
         ({"skeleton_template": np.zeros((17, 2))}, "skeleton_template"),
+        ({"skeleton_template": "nose"}, "skeleton_template"),
+        ({"walk_steps_range": (10, 50.5)}, r"walk_steps_range must be integers \(low, high\) with 1 <= low <= high"),
+        ({"jitter_std": (0.01,)}, "jitter_std must be two finite numbers >= 0"),
+        ({"audio_grid": (14, 8.5)}, "audio_grid must be two integers >= 1"),
+        ({"face_reward": float("inf")}, "face_reward must be a finite number, got inf"),
     ],
 )
 def test_bad_constructor_arguments_raise_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         GazeControlEnv(**kwargs)
+    with pytest.raises(ValueError, match=message):  # the config checks them: the env only reads them
+        GazeControlConfig(**kwargs)
+
+
+def test_error_messages_say_what_was_wrong_and_what_is_allowed():
+    with pytest.raises(ValueError) as error:
+        GazeControlConfig(fov_size=(3.0, 0.3))
+    assert str(error.value) == (
+        "fov_size must be two finite numbers in (0, 2] x (0, 1] (the field of view must fit in the scene), "
+        "got (3.0, 0.3)."
+    )
+    with pytest.raises(ValueError) as error:
+        GazeControlConfig(start_head=(0.0, 0.0))
+    assert str(error.value) == (
+        "start_head must be a point (x, y) in [0.2, 1.8] x [0.15, 0.85] (the whole FOV stays in the scene) "
+        "or None (the scene centre), got (0.0, 0.0)."
+    )
 
 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
-    [({"hidden_layers_range": (0, 3)}, "hidden_layers_range"), ({"sigmoid_probability": -0.1}, "sigmoid_probability")],
+    [
+        ({"hidden_layers_range": (0, 3)}, "hidden_layers_range"),
+        ({"hidden_units_range": (6, 4)}, "hidden_units_range"),
+        ({"sigmoid_probability": -0.1}, "sigmoid_probability"),
+        ({"n_people_range": (0, 2)}, "n_people_range"),  # the scene's constants are checked too
+    ],
 )
 def test_bad_non_linear_arguments_raise_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         GazeControlNonLinearEnv(**kwargs)
+    with pytest.raises(ValueError, match=message):
+        GazeControlNonLinearConfig(**kwargs)
+
+
+# The defaults of ENVIRONMENTS.md 3, as the constructors had them before the configs existed.
+DOCUMENTED_DEFAULTS = {
+    "scene_size": (2.0, 1.0),
+    "fov_size": (0.4, 0.3),
+    "pan_step": 0.16,
+    "tilt_step": 0.11,
+    "n_people_range": (2, 5),
+    "face_x_range": (0.1, 1.9),
+    "face_y_range": (0.55, 0.8),
+    "body_scale_range": (0.8, 1.2),
+    "skeleton_template": None,
+    "jitter_std": (0.01, 0.003),
+    "walk_probability": 0.02,
+    "walk_speed": 0.02,
+    "walk_steps_range": (10, 50),
+    "speak_start_probability": 0.02,
+    "speak_stop_probability": 0.1,
+    "landmark_grid": (7, 7),
+    "audio_grid": (14, 8),
+    "movement_weight": 16.0,
+    "movement_penalty": "displacement",
+    "face_reward": 2.0,
+    "speaker_reward": 2.0,
+    "unseen_speaker_penalty": -0.5,
+    "start_head": None,
+}
+NON_LINEAR_DEFAULTS = {"hidden_layers_range": (1, 3), "hidden_units_range": (4, 6), "sigmoid_probability": 0.75}
+
+
+def test_config_defaults_are_the_documented_ones():
+    assert dataclasses.asdict(GazeControlConfig()) == DOCUMENTED_DEFAULTS
+    assert dataclasses.asdict(GazeControlNonLinearConfig()) == {**DOCUMENTED_DEFAULTS, **NON_LINEAR_DEFAULTS}
+    env = GazeControlNonLinearEnv()
+    assert env.config == GazeControlNonLinearConfig()
+    assert env.skeleton_template is SKELETON_TEMPLATE  # None: the module's template
+    np.testing.assert_array_equal(env.start_head, [1.0, 0.5])  # None: the scene centre
+    assert (env.hidden_layers_range, env.hidden_units_range, env.sigmoid_probability) == ((1, 3), (4, 6), 0.75)
+
+
+def test_a_skeleton_template_is_stored_as_tuples_and_used_as_given():
+    template = SKELETON_TEMPLATE * 1.5
+    config = GazeControlConfig(skeleton_template=template)
+    assert config.skeleton_template == tuple(map(tuple, template.tolist()))
+    assert config == GazeControlConfig(skeleton_template=template.tolist()) and hash(config) is not None
+    env = GazeControlEnv(config=config)
+    env.place_people([[1.0, 0.7]])
+    np.testing.assert_array_equal(env.landmarks()[0], np.array([1.0, 0.7]) + template)
+
+
+# Rewards of the first steps of an episode, recorded before the constants moved into the configs.
+RECORDED_REWARDS = {
+    GazeControlEnv: [
+        -0.831454423305993,
+        -2.212009108372089,
+        -1.6556315147439238,
+        -0.7585700740703354,
+        -1.1905562789189585,
+        -1.8207773017602928,
+        -1.8546277332115115,
+        -1.2363783246172633,
+        -1.4070786763061598,
+        -0.8003829796309995,
+    ],
+    GazeControlNonLinearEnv: [
+        0.055190090315859794,
+        -0.842216050029235,
+        -0.7291548802188089,
+        0.23820010811728912,
+        -0.48621745486963575,
+        -0.7736687360802404,
+        -0.8427456675793497,
+        -0.6628594187505333,
+        -0.7338823976558461,
+        -0.28974156155469544,
+    ],
+}
+
+
+@pytest.mark.parametrize("env_class", [GazeControlEnv, GazeControlNonLinearEnv])
+def test_rewards_are_the_recorded_ones(env_class):
+    env = env_class()
+    env.set_task(env.sample_tasks(4, seed=7)[1])
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    rewards = [env.step(rng.uniform(-1, 1, 2).astype(np.float32))[1] for _ in RECORDED_REWARDS[env_class]]
+    np.testing.assert_allclose(rewards, RECORDED_REWARDS[env_class], rtol=1e-12)

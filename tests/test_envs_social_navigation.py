@@ -1,8 +1,9 @@
 """Social navigation: reward components on hand-built states, robot and human dynamics, the social force
-model (against ``pysocialforce`` where installed) and constructor errors."""
+model (against ``pysocialforce`` where installed), the config and constructor errors."""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from envs.social_force import SocialForceModel, desired_forces, field_of_view_weights, repulsive_forces, wall_forces
-from envs.social_navigation import SocialNavigationEnv, social_navigation_reward_components
+from envs.social_navigation import SocialNavigationConfig, SocialNavigationEnv, social_navigation_reward_components
 
 FAR_HUMANS = np.array([[2.0, 8.0], [4.0, 8.0], [6.0, 8.0], [8.0, 8.0], [10.0, 8.0]])
 SOCIAL_FORCE_CONSTANTS = {"strength": 2.1, "interaction_range": 0.3}
@@ -297,11 +298,105 @@ def test_social_force_model_step_caps_speed():
         ({"robot_start": (20.0, 5.0)}, "robot_start"),
         ({"repulsion_strength": -1.0}, "repulsion_strength"),
         ({"observation": "normalised"}, "observation must be one of raw, scaled"),
+        ({"n_humans": 2.5}, "n_humans must be an integer >= 1"),
+        ({"approach_angle": 180.0}, r"approach_angle must be a finite number in \(0, 180\) degrees"),
+        ({"human_goal_margin": 5.0}, r"human_goal_margin must be a finite number in \[0, 5\)"),
+        ({"goal_distance_scale": 0.0}, r"goal_distance_scale must be a finite number > 0 or None"),
+        ({"interaction_horizon": -0.1}, r"interaction_horizon must be a finite number >= 0 or None \(time_step\)"),
+        ({"desired_speed_mean": float("nan")}, "desired_speed_mean must be a finite number, got nan"),
+        ({"clip_social": "no"}, "clip_social must be True or False"),
     ],
 )
 def test_bad_constructor_arguments_raise_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         SocialNavigationEnv(**kwargs)
+    with pytest.raises(ValueError, match=message):  # the config checks them: the env only reads them
+        SocialNavigationConfig(**kwargs)
+
+
+def test_error_messages_say_what_was_wrong_and_what_is_allowed():
+    with pytest.raises(ValueError) as error:
+        SocialNavigationConfig(time_step=0.0)
+    assert str(error.value) == "time_step must be a finite number > 0, got 0.0."
+    with pytest.raises(ValueError) as error:
+        SocialNavigationConfig(robot_start=(20.0, 5.0))
+    assert str(error.value) == (
+        "robot_start must be a point (x, y) in [0.3, 14.7] x [0.3, 9.7] "
+        "(inside the room, robot_radius from the walls), got (20.0, 5.0)."
+    )
+
+
+# The defaults of ENVIRONMENTS.md 4, as the constructor had them before the config existed.
+DOCUMENTED_DEFAULTS = {
+    "room_size": (15.0, 10.0),
+    "time_step": 0.1,
+    "robot_radius": 0.3,
+    "robot_start": (14.0, 5.0),
+    "robot_start_heading": math.pi,
+    "max_angular_velocity": 15.0,
+    "max_linear_velocity": 2.0,
+    "goal_x_range": (0.0, 2.0),
+    "goal_y_range": (0.0, 10.0),
+    "goal_reach_distance": 0.5,
+    "n_humans": 5,
+    "human_radius": 0.3,
+    "min_human_separation": 1.0,
+    "min_robot_separation": 1.5,
+    "human_goal_margin": 0.5,
+    "human_goal_reach_distance": 0.5,
+    "relaxation_time": 0.5,
+    "repulsion_strength": 2.1,
+    "repulsion_range": 0.3,
+    "interaction_horizon": None,
+    "wall_strength": 10.0,
+    "wall_range": 0.2,
+    "fov_angle": 100.0,
+    "out_of_view_weight": 0.5,
+    "desired_speed_mean": 1.34,
+    "desired_speed_std": 0.26,
+    "desired_speed_range": (0.6, 1.8),
+    "max_speed_factor": 1.3,
+    "collision_distance": 0.6,
+    "social_distance": 1.2,
+    "approach_angle": 60.0,
+    "goal_distance_scale": None,
+    "clip_social": False,
+    "observation": "raw",
+}
+
+
+def test_config_defaults_are_the_documented_ones():
+    assert dataclasses.asdict(SocialNavigationConfig()) == DOCUMENTED_DEFAULTS
+    env = SocialNavigationEnv()
+    assert env.config == SocialNavigationConfig()
+    assert env.goal_distance_scale == pytest.approx(18.03, abs=0.01)  # None: the room's diagonal
+    assert env.crowd.interaction_horizon == env.time_step  # None: time_step
+    assert env.approach_angle == pytest.approx(math.pi / 3)  # the config in degrees, the env in radians
+
+
+# Rewards of the first steps of an episode, recorded before the constants moved into the config.
+RECORDED_REWARDS = [
+    1.0909770084450405,
+    0.9946147499778989,
+    1.026597090233013,
+    1.1231853863065457,
+    1.0003478490731375,
+    0.9624535295940457,
+    0.9701345138482127,
+    1.0648838278954067,
+    1.1879318638969438,
+    1.210184480144586,
+]
+
+
+@pytest.mark.parametrize("observation", ["raw", "scaled"])
+def test_rewards_are_the_recorded_ones(observation):
+    env = SocialNavigationEnv(config=SocialNavigationConfig(observation=observation))
+    env.set_task(env.sample_tasks(4, seed=7)[1])
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    rewards = [env.step(rng.uniform(-1, 1, 2).astype(np.float32))[1] for _ in RECORDED_REWARDS]
+    np.testing.assert_allclose(rewards, RECORDED_REWARDS, rtol=1e-12)
 
 
 def test_impossible_human_placement_is_reported():

@@ -10,9 +10,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from test_train import tiny_config
 
 from sb3_pearl import PEARL
-from sb3_pearl.atomic_files import save_model
-from sb3_pearl.experiment import constructor_kwargs, run
-from sb3_pearl.guards import NonFiniteError, non_finite_parameters
+from sb3_pearl.common.atomic_files import save_model
+from sb3_pearl.common.guards import NonFiniteError, non_finite_parameters
+from sb3_pearl_zoo.experiment import constructor_kwargs, run
 
 BAD_ENV_ID = "SocialRLTest/BadRewardPointRobot-v0"
 

@@ -10,16 +10,16 @@ import pytest
 import yaml
 
 from envs import ENV_IDS
-from sb3_pearl.experiment import (
+from sb3_pearl_zoo.experiment import (
     ALGORITHMS,
+    ALGOS,
     HYPERPARAMS_DIR,
-    HYPERPARAMS_FILES,
     PEARL_ALGORITHMS,
     REFERENCES_FILE,
     reference_levels,
     resolve_config,
 )
-from sb3_pearl.hyperparams import ConfigError, merge, parse_grid, parse_overrides, resolve_entry
+from sb3_pearl_zoo.hyperparams import ConfigError, merge, parse_grid, parse_overrides, resolve_entry
 
 # The paper's per-family settings (ENVIRONMENTS.md section 5): latent d, RBF units k, meta-training steps.
 PAPER_SETTINGS = {
@@ -112,7 +112,7 @@ def test_variant_policies():
     assert kwargs["rbf_pearl"]["policy"] == kwargs["rbf_pearl_fp"]["policy"] == "RBFContextPolicy"
     assert kwargs["rbf_pearl"]["policy_kwargs"]["rbf_trainable"] is True
     assert kwargs["rbf_pearl_fp"]["policy_kwargs"]["rbf_trainable"] is False
-    assert kwargs["pearl"]["policy_kwargs"]["latent_transform"] == "mlp"
+    assert kwargs["mlp_pearl"]["policy_kwargs"]["latent_transform"] == "mlp"
     assert kwargs["vanilla_pearl"]["policy_kwargs"]["latent_transform"] == "identity"
 
 
@@ -180,7 +180,7 @@ def test_sac_baselines_use_pearls_test_tasks(algo, scale):
 
 def test_files_are_the_documented_ones():
     # One file per algorithm (the multi-task SACs share one), and the envs' reference levels.
-    files = {HYPERPARAMS_FILES.get(algo, algo) for algo in ALGORITHMS} | {REFERENCES_FILE.stem}
+    files = {ALGOS[algo].hyperparams_file for algo in ALGORITHMS} | {REFERENCES_FILE.stem}
     assert sorted(path.stem for path in pathlib.Path(HYPERPARAMS_DIR).glob("*.yml")) == sorted(files)
 
 

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch as th
 
-from sb3_pearl.latent_transforms import RBFTransform, make_latent_transform, rbf_scale_from_spacing
+from sb3_pearl.pearl.latent_transforms import RBFTransform, make_latent_transform, rbf_scale_from_spacing
 from sb3_pearl.pearl.policies import ContextPolicy
 
 

@@ -1,7 +1,7 @@
 """Slow learning check: PEARL on the point robot closes most of the gap between task-blind SAC and the oracle.
 
-Runs ``experiments/point_robot_learning_check.py`` (about 15-20 minutes on 2 cores); excluded from the
-default suite, run it with ``python -m pytest -m slow``.
+Runs ``python -m research.experiments.point_robot_learning_check`` (about 15-20 minutes on 2 cores) from the
+repository root; excluded from the default suite, run it with ``python -m pytest -m slow``.
 """
 
 import json
@@ -11,12 +11,13 @@ import sys
 
 import pytest
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "experiments" / "point_robot_learning_check.py"
+ROOT = pathlib.Path(__file__).resolve().parents[1]  # the repository root, where ``research`` is importable
+MODULE = "research.experiments.point_robot_learning_check"
 
 
 @pytest.mark.slow
 def test_pearl_closes_70_percent_of_the_gap_on_the_point_robot(tmp_path):
-    subprocess.run([sys.executable, str(SCRIPT), "--out", str(tmp_path)], check=True)
+    subprocess.run([sys.executable, "-m", MODULE, "--out", str(tmp_path)], check=True, cwd=ROOT)
     summary = json.loads((tmp_path / "summary.json").read_text())
     for name in ("rbf_pearl", "vanilla_pearl"):
         assert summary[name]["gap_closed"] >= 0.7, (name, summary[name])

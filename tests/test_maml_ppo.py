@@ -11,6 +11,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pearl import TaskProtocolError
+from sb3_pearl.common.tasks import sample_task_sets
 from sb3_pearl.maml_ppo import (
     MAMLPPO,
     EpisodeBatch,
@@ -20,7 +21,6 @@ from sb3_pearl.maml_ppo import (
     fit_linear_baseline,
     generalized_advantages,
 )
-from sb3_pearl.tasks import sample_task_sets
 
 POINT = "SocialRL/PointRobot-v0"
 EPISODE = 20  # the point robot's episode length

@@ -287,7 +287,7 @@ def test_the_constructor_names_every_bad_argument(point_env, argument, message):
 
 
 def test_an_estimates_score_does_not_depend_on_which_estimate_is_the_runs_own(point_env):
-    from sb3_pearl.evaluation import evaluate_meta_estimates
+    from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
 
     model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
     model.learn(240)

@@ -14,8 +14,9 @@ from conftest import tiny_pearl_kwargs
 from scipy.stats import trim_mean
 
 from envs import RacerEnv
-from sb3_pearl import PEARL, plots
-from sb3_pearl.plots import PlotError
+from sb3_pearl import PEARL
+from sb3_pearl_zoo import plots
+from sb3_pearl_zoo.plots import PlotError
 
 POINT = "SocialRL/PointRobot-v0"
 RACER = "SocialRL/Racer-v0"
@@ -206,7 +207,8 @@ def test_table_needs_task_returns(tmp_path):
 
 
 def test_missing_env_names_what_is_there(logdir):
-    with pytest.raises(PlotError, match=r"No runs of SocialRL/GazeControl-v0 .*has runs of: SocialRL/Racer-v0 \(pearl"):
+    expected = r"No runs of SocialRL/GazeControl-v0 .*has runs of: SocialRL/Racer-v0 \(mlp_pearl"
+    with pytest.raises(PlotError, match=expected):
         plots.curves_figure(logdir, "SocialRL/GazeControl-v0")
     with pytest.raises(PlotError, match=r"No runs of SocialRL/PointRobot-v0 for maml_ppo .*pearl, rbf_pearl"):
         plots.curves_figure(logdir, POINT, algos=["maml_ppo"])
@@ -236,7 +238,7 @@ def test_cli_table_rejects_a_last_below_one(logdir, capsys):
 
 def test_cli_writes_a_png(logdir, tmp_path):
     output = tmp_path / "figures" / "curves.png"
-    command = [sys.executable, "-m", "sb3_pearl.plots", "curves", str(logdir), "--env", POINT, "-o", str(output)]
+    command = [sys.executable, "-m", "sb3_pearl_zoo.plots", "curves", str(logdir), "--env", POINT, "-o", str(output)]
     subprocess.run(command, check=True, capture_output=True)
     assert output.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -383,7 +385,7 @@ def test_ablation_groups_final_returns_by_the_hyperparameter(tmp_path):
     np.testing.assert_allclose(figure.axes[0].get_lines()[0].get_ydata(), [2.0, 6.5, 2.0])
     with pytest.raises(PlotError, match="does not set 'kl_lambda'"):
         plots.ablation_figure(tmp_path, RACER, "kl_lambda", references=())
-    with pytest.raises(PlotError, match="No runs of SocialRL/Racer-v0 for pearl"):
+    with pytest.raises(PlotError, match="No runs of SocialRL/Racer-v0 for mlp_pearl"):
         plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", algo="pearl", references=())
 
 

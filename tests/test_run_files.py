@@ -16,9 +16,9 @@ import pytest
 from stable_baselines3.common.logger import CSVOutputFormat
 from test_train import CrashAfterIteration, assert_same_run, tiny_config
 
-from sb3_pearl.atomic_files import partial_path, replaced_on_success, savez_atomically
-from sb3_pearl.experiment import find_run, is_finished, resume, run, run_or_continue
-from sb3_pearl.run_logger import ContinuedCSVOutputFormat, truncate_progress
+from sb3_pearl.common.atomic_files import partial_path, replaced_on_success, savez_atomically
+from sb3_pearl_zoo.experiment import find_run, is_finished, resume, run, run_or_continue
+from sb3_pearl_zoo.run_logger import ContinuedCSVOutputFormat, truncate_progress
 
 
 def killed_run(tmp_path: pathlib.Path, iterations: int = 3) -> tuple[pathlib.Path, object]:
@@ -135,7 +135,7 @@ def kill_anywhere(tmp_path: pathlib.Path, n_kills: int, seed: int) -> None:
     # A fork server that has imported the package but run no torch operation: forking this process
     # instead would deadlock the child in torch's thread pool; spawning would import for seconds per kill.
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["sb3_pearl.experiment", "envs"])
+    context.set_forkserver_preload(["sb3_pearl_zoo.experiment", "envs"])
     warm_up = context.Process(target=os.getpid)  # starts the fork server, so that no kill lands in its start-up
     warm_up.start()
     warm_up.join()

@@ -17,8 +17,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from test_train import CrashAfterIteration, tiny_config
 
 from sb3_pearl import PEARL
-from sb3_pearl.experiment import resume, run
-from sb3_pearl.safe_storage import from_plain, to_plain
+from sb3_pearl.common.safe_storage import from_plain, to_plain
+from sb3_pearl_zoo.experiment import resume, run
 
 ENV_IDS = [
     "SocialRL/PointRobot-v0",

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from sb3_pearl.experiment import EVALUATIONS_FILE, resolve_config, run
-from sb3_pearl.hyperparams import parse_overrides
+from sb3_pearl_zoo.experiment import EVALUATIONS_FILE, resolve_config, run
+from sb3_pearl_zoo.hyperparams import parse_overrides
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY_SAC200 = ["n_test_tasks:2", "learning_starts:20", "batch_size:8", "policy_kwargs.net_arch:[16]"]

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import envs
-from sb3_pearl.task_wrappers import TaskEncodingWrapper, TaskSetWrapper
-from sb3_pearl.tasks import TaskProtocolError
+from sb3_pearl.common.task_wrappers import TaskEncodingWrapper, TaskSetWrapper
+from sb3_pearl.common.tasks import TaskProtocolError
 
 
 @pytest.fixture(params=envs.ENV_IDS)

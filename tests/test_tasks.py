@@ -4,7 +4,7 @@ import gymnasium as gym
 import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_pearl.tasks import TaskProtocolError, check_task_protocol, derive_task_seeds
+from sb3_pearl.common.tasks import TaskProtocolError, check_task_protocol, derive_task_seeds
 
 
 def test_protocol_is_found_through_wrappers_and_vec_envs(point_env):

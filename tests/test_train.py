@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import re
-import sys
 
 import gymnasium as gym
 import numpy as np
@@ -15,8 +14,14 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
+# train.py and research/ live at the repository root, which pytest makes importable (setup.cfg: pythonpath = .).
+import train
+from research.scripts.export_runs import export
 from sb3_pearl import PEARL, IterationCallback
-from sb3_pearl.experiment import (
+from sb3_pearl.maml_ppo import MAMLPPO
+from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
+from sb3_pearl.rl2 import RL2
+from sb3_pearl_zoo.experiment import (
     ALGORITHMS,
     PEARL_ALGORITHMS,
     find_run,
@@ -28,13 +33,8 @@ from sb3_pearl.experiment import (
     same_config,
     write_config,
 )
-from sb3_pearl.hyperparams import ConfigError, parse_overrides
-from sb3_pearl.latent_transforms import DEFAULT_N_RBF
-from sb3_pearl.maml_ppo import MAMLPPO
-from sb3_pearl.rl2 import RL2
-
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-import train
+from sb3_pearl_zoo.hyperparams import ConfigError, parse_overrides
+from sb3_pearl_zoo.registry import canonical_name
 
 ENV_ID = "SocialRL/PointRobot-v0"
 # A few hundred steps: 160 initial steps, then iterations of 80 steps with 4 gradient steps each.
@@ -95,7 +95,7 @@ TINY_ARGS = {
 
 def train_cli(log_folder: pathlib.Path, algo: str, *extra: str) -> int:
     """train.py's main() in-process (its exit status) on the point robot with a tiny configuration."""
-    cli_args, params = TINY_ARGS[algo]
+    cli_args, params = TINY_ARGS[canonical_name(algo)]
     argv = ["--algo", algo, "--env", ENV_ID, "-f", str(log_folder), "-v", "0", *cli_args, *extra]
     return train.main([*argv, "-params", *params])
 
@@ -208,7 +208,7 @@ def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
     assert train_cli(tmp_path / "source", "rbf_pearl") == 0
     source = tmp_path / "source" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
     assert train_cli(tmp_path / "frozen", "pearl", "--frozen-encoder", str(source), "--seed", "1") == 0
-    frozen = tmp_path / "frozen" / "pearl" / "SocialRL-PointRobot-v0_1"
+    frozen = tmp_path / "frozen" / "mlp_pearl" / "SocialRL-PointRobot-v0_1"
     config = read_config(frozen)
     assert config.frozen_encoder == str(source / "model.zip") and config.hyperparams["freeze_encoder"] is True
     source_encoder = PEARL.load(source / "model.zip").encoder.state_dict()
@@ -217,7 +217,7 @@ def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
     for name, value in model.encoder.state_dict().items():
         assert th.equal(value, source_encoder[name]), name
 
-    from sb3_pearl import plots
+    from sb3_pearl_zoo import plots
 
     assert train_cli(tmp_path / "frozen", "pearl") == 0  # an ordinary run beside it
     labels = [line.get_label() for line in plots.frozen_encoder_figure(tmp_path / "frozen", ENV_ID).axes[0].get_lines()]
@@ -248,9 +248,6 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
 
 
 def test_export_copies_the_small_files_of_finished_runs_once(tmp_path):
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "scripts"))
-    from export_runs import export
-
     assert train_cli(tmp_path / "runs", "sac200") == 0
     with pytest.raises(KeyboardInterrupt):
         run(tiny_config("rbf_pearl", save_freq=1), tmp_path / "runs", verbose=0, callbacks=[CrashAfterIteration(1)])
@@ -443,7 +440,7 @@ def test_a_config_from_before_a_new_argument_is_the_same_run():
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--algo", "ppo", "--env", ENV_ID], "Unknown algorithm 'ppo'; allowed: rbf_pearl, rbf_pearl_fp, pearl"),
+        (["--algo", "ppo", "--env", ENV_ID], "Unknown algorithm 'ppo'; allowed: rbf_pearl, rbf_pearl_fp, mlp_pearl"),
         (["--algo", "pearl", "--env", "SocialRL/Nope-v0"], "Unknown env id 'SocialRL/Nope-v0'"),
         (["--algo", "pearl", "--env", ENV_ID, "--scale", "huge"], "Unknown scale 'huge'; allowed: cpu, paper"),
         (["--algo", "pearl", "--env", ENV_ID, "-params", "kl_lamda:0.1"], "Unknown key(s) 'kl_lamda'"),
@@ -456,7 +453,10 @@ def test_a_config_from_before_a_new_argument_is_the_same_run():
             ["--algo", "pearl", "--env", ENV_ID, "-params", "seed:3"],
             "'seed' cannot be set",
         ),
-        (["--algo", "pearl", "--env", ENV_ID, "-params", "policy:MlpPolicy"], "Unknown policy 'MlpPolicy' for pearl"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-params", "policy:MlpPolicy"],
+            "Unknown policy 'MlpPolicy' for mlp_pearl",  # the old name stands for mlp_pearl
+        ),
         (
             ["--algo", "pearl", "--env", ENV_ID, "-params", "policy_kwargs.activation_fn:Relu"],
             "activation_fn must name",
@@ -607,7 +607,7 @@ def test_env_kwargs_reach_the_env():
 
 
 def test_plots_render_from_tiny_train_runs(tmp_path):
-    from sb3_pearl import plots
+    from sb3_pearl_zoo import plots
 
     for algo, seed in (("rbf_pearl", "0"), ("rbf_pearl", "1"), ("sac200", "0"), ("sac", "0")):
         assert train_cli(tmp_path, algo, "--seed", seed) == 0
@@ -625,8 +625,8 @@ def test_plots_render_from_tiny_train_runs(tmp_path):
 
 
 def test_trajectory_plot_renders_from_a_tiny_social_navigation_run(tmp_path):
-    from sb3_pearl import plots
-    from sb3_pearl.plots import PlotError
+    from sb3_pearl_zoo import plots
+    from sb3_pearl_zoo.plots import PlotError
 
     cli_args, params = TINY_ARGS["rbf_pearl"]
     argv = ["--algo", "rbf_pearl", "--env", "SocialRL/SocialNavigation-v0", "-f", str(tmp_path), "-v", "0"]
@@ -646,7 +646,7 @@ def test_trajectory_plot_renders_from_a_tiny_social_navigation_run(tmp_path):
 
 
 def test_sac_baselines_meet_pearls_meta_test_tasks():
-    from sb3_pearl.sac_baselines import meta_test_tasks
+    from sb3_pearl_zoo.sac_baselines import meta_test_tasks
 
     pearl = PEARL("ContextPolicy", gym.make(ENV_ID), n_train_tasks=4, n_test_tasks=3, task_seed=7, meta_batch_size=2)
     tasks = meta_test_tasks(lambda: gym.make(ENV_ID), {"n_test_tasks": 3, "task_seed": 7})
@@ -656,7 +656,7 @@ def test_sac_baselines_meet_pearls_meta_test_tasks():
 
 
 def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, capsys):
-    from sb3_pearl.plots.cli import main as plots_main
+    from sb3_pearl_zoo.plots.cli import main as plots_main
 
     assert train_cli(tmp_path, "rbf_pearl", "--eval-also", "mean", "online", "-v", "1") == 0
     run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
@@ -668,7 +668,8 @@ def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, c
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
     assert "with the product z estimate" in last_line
     assert f"{mean_final:.2f} (mean z)" in last_line, "the final line shows every estimate"
-    assert "(task-blind -15.9, oracle -6.4: python scripts/reference_policies.py" in last_line
+    # The reference line names the command that measured it (hyperparams/references.yml): reference_policies.
+    assert "(task-blind -15.9, oracle -6.4: python " in last_line and "reference_policies" in last_line
     plots_main(["table", str(tmp_path), "--posterior", "mean"])
     assert f"{mean_final:.1f}" in capsys.readouterr().out
     for argv, message in (

@@ -40,11 +40,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 from torch.func import functional_call, grad, vmap
 
-from sb3_pearl.callbacks import MetaEvalCallback, iteration_callbacks
-from sb3_pearl.evaluation import adapt_and_evaluate
+from sb3_pearl.common.callbacks import MetaTestCallback, iteration_callbacks
+from sb3_pearl.common.evaluation import evaluate_on_tasks
+from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
+from sb3_pearl.common.validation import MAML_PPO_RULES, check_arguments
 from sb3_pearl.maml_ppo.baselines import discounted_returns, fit_linear_baseline, generalized_advantages
-from sb3_pearl.tasks import check_task_protocol, sample_task_sets
-from sb3_pearl.validation import MAML_PPO_RULES, check_arguments
 
 SelfMAMLPPO = TypeVar("SelfMAMLPPO", bound="MAMLPPO")
 
@@ -434,7 +434,7 @@ class MAMLPPO(BaseAlgorithm):
         Each meta-iteration is finished whole, so training may overshoot ``total_timesteps`` by up to one
         iteration (``meta_batch_size * (n_inner_episodes + n_outer_episodes)`` episodes). Callbacks get
         ``on_step`` at every environment step, ``on_rollout_start``/``on_rollout_end`` around each
-        iteration's collection, and :class:`~sb3_pearl.callbacks.IterationCallback` children their
+        iteration's collection, and :class:`~sb3_pearl.common.callbacks.IterationCallback` children their
         ``on_iteration_end`` (after the outer update) and ``on_iteration_logged``. ``log_interval`` counts
         meta-iterations.
         """
@@ -656,15 +656,15 @@ def evaluate_maml(
     """
     saved = model._adapted_parameters
     try:
-        return adapt_and_evaluate(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed)
+        return evaluate_on_tasks(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed)
     finally:
         model._adapted_parameters = saved
 
 
-class MAMLEvalCallback(MetaEvalCallback):
+class MAMLEvalCallback(MetaTestCallback):
     """Run :func:`evaluate_maml` every ``eval_freq`` meta-iterations and record the results.
 
-    :class:`~sb3_pearl.callbacks.MetaEvalCallback` with MAML's adaptation (the inner step on the
+    :class:`~sb3_pearl.common.callbacks.MetaTestCallback` with MAML's adaptation (the inner step on the
     exploration steps) in place of PEARL's: the same ``evaluations.npz`` layout and logged keys.
 
     :param eval_env: env with the task protocol used for evaluation (not the training env).

@@ -21,14 +21,9 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.nn import functional as F
 
-from sb3_pearl.buffers import MultiTaskReplayBuffer
-from sb3_pearl.callbacks import PhaseClock, iteration_callbacks
-from sb3_pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
-from sb3_pearl.evaluation import DEFAULT_POSTERIOR
-from sb3_pearl.guards import LossWatch, check_finite_transitions
-from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
-from sb3_pearl.pearl.precision import choose_precision
-from sb3_pearl.safe_storage import (
+from sb3_pearl.common.callbacks import PhaseClock, iteration_callbacks
+from sb3_pearl.common.guards import LossWatch, check_finite_transitions
+from sb3_pearl.common.safe_storage import (
     NotPlainData,
     box_from_plain,
     box_to_plain,
@@ -38,12 +33,16 @@ from sb3_pearl.safe_storage import (
     pickled_entries,
     to_plain,
 )
-from sb3_pearl.tasks import check_task_protocol, sample_task_sets
-from sb3_pearl.validation import PEARL_RULES, check_arguments
+from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
+from sb3_pearl.common.validation import PEARL_RULES, check_arguments
+from sb3_pearl.pearl.buffers import MultiTaskReplayBuffer
+from sb3_pearl.pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
+from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
+from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
+from sb3_pearl.pearl.precision import choose_precision
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
 DEFAULT_REWARD_DECODER_NET_ARCH = (64, 64)
-POSTERIOR_ESTIMATES = ("mean", "product", "sample", "online")
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -429,7 +428,7 @@ class PEARL(OffPolicyAlgorithm):
     def _check_step(
         self, rewards: np.ndarray, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict], tasks: list[Any]
     ) -> None:
-        """Stop (:class:`~sb3_pearl.guards.NonFiniteError`) before a NaN or infinite reward or observation
+        """Stop (:class:`~sb3_pearl.common.guards.NonFiniteError`) before a NaN or infinite reward or observation
         (terminal observations included) of the active sub-envs enters the buffer."""
         arrays = {"reward": rewards, "observation": new_obs}
         finished = np.flatnonzero(dones)

@@ -21,9 +21,9 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder, RewardDecoder
-from sb3_pearl.latent_transforms import DEFAULT_N_RBF, DEFAULT_RBF_RANGE, make_latent_transform
-from sb3_pearl.validation import CONTEXT_POLICY_RULES, PEARL_RULES, check_arguments
+from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, PEARL_RULES, check_arguments
+from sb3_pearl.pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder, RewardDecoder
+from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF, DEFAULT_RBF_RANGE, make_latent_transform
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 DEFAULT_NET_ARCH = (300, 300, 300)

@@ -20,12 +20,13 @@ import torch as th
 from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_pearl.common.evaluation import POLICY, Scores, meta_test
+from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
+from sb3_pearl.common.validation import RL2_RULES, check_arguments
 from sb3_pearl.rl2.policies import GRUActorCriticPolicy
 from sb3_pearl.rl2.trial import EVALUATE, RL2TrialWrapper
-from sb3_pearl.tasks import check_task_protocol, derive_task_seeds
-from sb3_pearl.validation import RL2_RULES, check_arguments
 
 
 class RL2(RecurrentPPO):
@@ -82,9 +83,9 @@ class RL2(RecurrentPPO):
                     "RL2 takes one gymnasium env (or an env id) and builds its trial env on it, not a VecEnv."
                 )
             check_task_protocol(env)
-            train_seed, test_seed = derive_task_seeds(self.task_seed)
-            self.train_tasks = list(env.unwrapped.sample_tasks(self.n_train_tasks, train_seed))
-            self.test_tasks = list(env.unwrapped.sample_tasks(self.n_test_tasks, test_seed))
+            self.train_tasks, self.test_tasks = sample_task_sets(
+                env, self.n_train_tasks, self.n_test_tasks, self.task_seed
+            )
             trial_env = self.trial_env(env, kwargs.get("seed"))
         super().__init__(policy, trial_env, **kwargs)
 
@@ -119,12 +120,9 @@ def evaluate_rl2(
     """
     explore_steps = model.n_explore_steps if n_explore_steps is None else n_explore_steps
     trial = RL2TrialWrapper(env, explore_steps)
-    returns = np.zeros((len(tasks), 1))
-    lengths = np.zeros((len(tasks), 1), dtype=np.int64)
     devices = [model.device] if model.device.type == "cuda" else []
-    for index, task in enumerate(tasks):
-        task_seed = None if seed is None else seed + index
-        trial.unwrapped.set_task(task)
+
+    def evaluate_trial(_: VecEnv, task_seed: int | None) -> Scores:
         with th.random.fork_rng(devices=devices, enabled=task_seed is not None):
             if task_seed is not None:
                 th.manual_seed(task_seed)
@@ -137,5 +135,7 @@ def evaluate_rl2(
                 observation, _, terminated, truncated, info = trial.step(action)
                 episode_start = np.zeros(1, dtype=bool)
                 done = terminated or truncated
-        returns[index, 0], lengths[index, 0] = info["evaluation_return"], info["evaluation_length"]
-    return returns, lengths
+        return {POLICY: (np.array([[info["evaluation_return"]]]), np.array([[info["evaluation_length"]]]))}
+
+    # The trial steps the env itself; the one-env VecEnv only carries each task to it.
+    return meta_test(DummyVecEnv([lambda: trial]), tasks, evaluate_trial, seed=seed)[POLICY]

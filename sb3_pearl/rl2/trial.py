@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_pearl.tasks import check_task_protocol
+from sb3_pearl.common.tasks import check_task_protocol
 
 EXPLORE = "explore"
 EVALUATE = "evaluate"

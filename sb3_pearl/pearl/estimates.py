@@ -1,0 +1,15 @@
+"""The meta-test z estimates PEARL offers (:meth:`sb3_pearl.PEARL.infer_z_estimates`) and the default one.
+
+- ``"mean"``: the mean of the per-transition factors' means (the paper's formula);
+- ``"product"``: the product-of-Gaussians posterior's mean, the z the networks are trained on;
+- ``"sample"``: one draw from that posterior;
+- ``"online"``: oyster's protocol, z redrawn from the posterior so far after each exploration episode.
+"""
+
+POSTERIOR_ESTIMATES = ("mean", "product", "sample", "online")
+
+# The meta-test z estimate by default: PEARL's posterior mean (the product of the per-transition
+# factors), the z the networks are trained on; at least as good as the paper's mean of the factors' means
+# on every family measured (research/results/generalisation/README.md). posterior="mean" is the paper's
+# protocol.
+DEFAULT_POSTERIOR = "product"

@@ -1,0 +1,325 @@
+"""Config resolution: a run's configuration from its algorithm's hyperparameter file, the scale, the
+overrides and train.py's options, with every value checked before a run folder exists."""
+
+from __future__ import annotations
+
+import inspect
+import pathlib
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import torch as th
+
+from sb3_pearl.common.tasks import TaskProtocolError
+from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, check_arguments
+from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
+from sb3_pearl_zoo.checkpoints import MODEL_FILE
+from sb3_pearl_zoo.config_file import read_config
+from sb3_pearl_zoo.hyperparams import (
+    RUN_KEYS,
+    ConfigError,
+    check_keys,
+    merge,
+    plain,
+    read_hyperparams_file,
+    resolve_entry,
+)
+from sb3_pearl_zoo.registry import PEARL_ALGORITHMS, AlgorithmSpec, canonical_name, get_algorithm
+from sb3_pearl_zoo.run_config import RunConfig
+
+# Shipped with the package (sb3_pearl_zoo/hyperparams is the repository's hyperparams/ in a source checkout).
+HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parent / "hyperparams"
+DEVICES = ("auto", "cpu", "cuda")
+# Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
+SET_BY_TRAIN_PY = {
+    "env": "the env comes from --env",
+    "seed": "use --seed",
+    "device": "use --device",
+    "verbose": "train.py logs to stdout, progress.csv and TensorBoard",
+    "tensorboard_log": "TensorBoard events go into the run folder",
+    "_init_setup_model": "internal",
+}
+# Policy arguments that the algorithm sets.
+SET_BY_ALGORITHM = ("self", "observation_space", "action_space", "lr_schedule", "latent_dim", "context_dim")
+CLASS_VALUED_POLICY_KWARGS = {"activation_fn": th.nn, "optimizer_class": th.optim}
+
+
+def check_algo(algo: str) -> AlgorithmSpec:
+    """The registry's spec of ``algo``, or a :class:`ConfigError` naming the allowed algorithms."""
+    try:
+        return get_algorithm(algo)
+    except KeyError as error:
+        raise ConfigError(error.args[0]) from None
+
+
+def check_env_id(env_id: str) -> None:
+    """Raise a :class:`ConfigError` unless ``env_id`` is a registered gymnasium id."""
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as error:
+        ours = ", ".join(sorted(key for key in gym.registry if key.startswith("SocialRL/")))
+        raise ConfigError(
+            f"Unknown env id {env_id!r} ({error}); this package registers: {ours} (or register your own "
+            "env with the task protocol)."
+        ) from error
+
+
+def constructor_defaults(algo: str) -> dict[str, Any]:
+    """The constructor arguments a hyperparameter file may set for ``algo``, with their defaults (and the
+    keys the zoo itself reads for it, such as the SAC baselines' task sets)."""
+    spec = get_algorithm(algo)
+    cls = spec.algorithm
+    # RL2 passes every RecurrentPPO argument on through **kwargs.
+    classes = (cls, *cls.__mro__[1:2]) if spec.family == "rl2" else (cls,)
+    defaults = {
+        name: parameter.default
+        for klass in classes
+        for name, parameter in inspect.signature(klass.__init__).parameters.items()
+        if name not in ("self", "policy", *SET_BY_TRAIN_PY, *spec.set_by_train_py)
+        and parameter.default is not inspect.Parameter.empty
+    }
+    return {**defaults, **spec.runner_defaults}
+
+
+def policy_class(algo: str, policy: Any) -> type:
+    """The policy class a ``policy`` name stands for, with a clear error for unknown names."""
+    spec = get_algorithm(algo)
+    aliases = spec.algorithm.policy_aliases
+    if policy not in aliases:
+        raise ConfigError(f"Unknown policy {policy!r} for {algo}; allowed: {', '.join(aliases)}.")
+    return spec.policy_arguments(aliases[policy])
+
+
+def check_policy_kwargs(algo: str, policy: Any, policy_kwargs: Any) -> None:
+    """Raise a :class:`ConfigError` for ``policy_kwargs`` that are not a mapping of the policy's arguments."""
+    if not isinstance(policy_kwargs, dict):
+        raise ConfigError(f"policy_kwargs must be a mapping, got {policy_kwargs!r}.")
+    cls = policy_class(algo, policy)
+    allowed = [name for name in inspect.signature(cls.__init__).parameters if name not in SET_BY_ALGORITHM]
+    check_keys(policy_kwargs, allowed, f"policy_kwargs of {policy}")
+    for key, module in CLASS_VALUED_POLICY_KWARGS.items():
+        if key in policy_kwargs:
+            resolve_class(module, policy_kwargs[key], key)
+
+
+def resolve_class(module: Any, name: Any, key: str) -> type:
+    """``torch.nn.<name>`` or ``torch.optim.<name>`` for a class named in YAML."""
+    value = getattr(module, str(name), None)
+    if not isinstance(value, type):
+        raise ConfigError(f"{key} must name a class of {module.__name__} (e.g. ReLU, Adam), got {name!r}.")
+    return value
+
+
+def resolve_config(
+    algo: str,
+    env_id: str,
+    seed: int = 0,
+    scale: str = "cpu",
+    overrides: dict[str, Any] | None = None,
+    conf_file: str | pathlib.Path | None = None,
+    n_timesteps: int | None = None,
+    eval_freq: int | None = None,
+    save_freq: int | None = None,
+    n_explore_steps: int = 200,
+    eval_posterior: str = DEFAULT_POSTERIOR,
+    device: str = "auto",
+    frozen_encoder: str | pathlib.Path | None = None,
+    eval_also: Sequence[str] = (),
+) -> RunConfig:
+    """A run's configuration from ``hyperparams/<algo>.yml`` (or ``conf_file``), the scale and overrides.
+
+    :raises ConfigError: for an unknown algorithm, env id, scale, key, policy or policy argument, an env
+        without the task protocol, or values the algorithm's constructor rejects.
+    """
+    spec = check_algo(algo)
+    algo = spec.name
+    check_env_id(env_id)
+    positive_int("n_explore_steps", n_explore_steps)
+    if device not in DEVICES:
+        raise ConfigError(f"Unknown device {device!r}; allowed: {', '.join(DEVICES)}.")
+    if device.startswith("cuda") and not th.cuda.is_available():
+        raise ConfigError(f"--device {device}: this machine has no CUDA device torch can use; use cpu or auto.")
+    for estimate in (eval_posterior, *eval_also):
+        if estimate not in POSTERIOR_ESTIMATES:
+            raise ConfigError(f"Unknown posterior {estimate!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+    if eval_also and not spec.is_pearl:
+        raise ConfigError(f"--eval-also scores further z estimates of PEARL's meta-test; {algo} has none.")
+    if eval_posterior in eval_also or len(set(eval_also)) != len(eval_also):
+        raise ConfigError(
+            f"--eval-also {' '.join(eval_also)}: name each estimate once, not the --eval-posterior {eval_posterior}."
+        )
+    default_path = HYPERPARAMS_DIR / f"{spec.hyperparams_file}.yml"
+    path = pathlib.Path(conf_file) if conf_file is not None else default_path
+    hyperparams = resolve_entry(read_hyperparams_file(path), env_id, scale, source=str(path))
+    hyperparams = merge(hyperparams, overrides or {})
+    for key, reason in SET_BY_TRAIN_PY.items():
+        if key in hyperparams:
+            raise ConfigError(f"{key!r} cannot be set in hyperparameters ({reason}).")
+    defaults = constructor_defaults(algo)
+    check_keys(hyperparams, [*RUN_KEYS, *defaults], f"the hyperparameters of {algo} for {env_id}")
+    run_values = {key: hyperparams.pop(key) for key in RUN_KEYS if key in hyperparams}
+    if n_timesteps is not None:
+        run_values["n_timesteps"] = n_timesteps
+    if eval_freq is not None:
+        run_values["eval_freq"] = eval_freq
+    for key in ("n_timesteps", "policy"):
+        if key not in run_values:
+            raise ConfigError(f"{path} sets no {key!r} for {env_id} (neither in its entry nor in 'default').")
+    positive_int("n_timesteps", run_values["n_timesteps"])
+    default_eval_freq = 1 if spec.iterative else max(1, int(run_values["n_timesteps"]) // 20)
+    run_values.setdefault("eval_freq", default_eval_freq)
+    positive_int("eval_freq", run_values["eval_freq"])
+    run_values.setdefault("n_envs", 1)
+    positive_int("n_envs", run_values["n_envs"])
+    if run_values["n_envs"] != 1 and not spec.is_pearl:
+        raise ConfigError(
+            f"n_envs (tasks collecting side by side) is a PEARL setting ({', '.join(PEARL_ALGORITHMS)}); "
+            f"{algo} takes n_envs: 1 or no n_envs key."
+        )
+    policy_kwargs = run_values.get("policy_kwargs") or {}
+    check_policy_kwargs(algo, run_values["policy"], policy_kwargs)
+    env_kwargs = run_values.get("env_kwargs") or {}
+    if not isinstance(env_kwargs, dict):
+        raise ConfigError(f"env_kwargs must be a mapping, got {env_kwargs!r}.")
+    # config.yml records every constructor argument, the defaults included.
+    hyperparams = {**defaults, **hyperparams, "policy": run_values["policy"], "policy_kwargs": policy_kwargs}
+    if frozen_encoder is not None:
+        frozen_encoder = str(check_encoder_source(algo, env_id, hyperparams, frozen_encoder))
+        hyperparams["freeze_encoder"] = True
+    save_freq = run_values["eval_freq"] if save_freq is None else save_freq
+    if int(save_freq) != save_freq or save_freq < 0:
+        raise ConfigError(f"save_freq must be an integer >= 0 (0: no checkpoints), got {save_freq!r}.")
+    config = RunConfig(
+        algo=algo,
+        env_id=env_id,
+        seed=int(seed),
+        scale=scale,
+        n_timesteps=int(run_values["n_timesteps"]),
+        eval_freq=int(run_values["eval_freq"]),
+        save_freq=int(save_freq),
+        hyperparams=plain(hyperparams),
+        env_kwargs=plain(env_kwargs),
+        n_envs=int(run_values["n_envs"]),
+        n_explore_steps=int(n_explore_steps),
+        eval_posterior=eval_posterior,
+        eval_also=list(eval_also),
+        device=device,
+        frozen_encoder=frozen_encoder,
+    )
+    check_constructible(config)
+    return config
+
+
+ENCODER_SHAPING_KEYS = ("latent_dim", "use_next_obs_in_context")
+
+
+def check_encoder_source(
+    algo: str, env_id: str, hyperparams: dict[str, Any], run_dir: str | pathlib.Path
+) -> pathlib.Path:
+    """The final model of the finished PEARL run ``run_dir``, whose encoder a ``--frozen-encoder`` run of
+    ``algo`` on ``env_id`` with ``hyperparams`` copies; the encoders must have the same shape."""
+    if not get_algorithm(algo).is_pearl:
+        raise ConfigError(f"--frozen-encoder trains a PEARL variant ({', '.join(PEARL_ALGORITHMS)}), not {algo}.")
+    source = read_config(run_dir)
+    if canonical_name(source.algo) not in PEARL_ALGORITHMS:
+        raise ConfigError(f"--frozen-encoder needs a PEARL run; {run_dir} is a {source.algo} run.")
+    if source.env_id != env_id:
+        raise ConfigError(f"--frozen-encoder: {run_dir} was trained on {source.env_id}, this run is on {env_id}.")
+    ours = {key: hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
+    ours["encoder_net_arch"] = hyperparams.get("policy_kwargs", {}).get("encoder_net_arch")
+    theirs = {key: source.hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
+    theirs["encoder_net_arch"] = source.hyperparams["policy_kwargs"].get("encoder_net_arch")
+    if plain(ours) != plain(theirs):
+        raise ConfigError(
+            f"--frozen-encoder: the encoder of {run_dir} has {theirs}, this run's would have {ours}; they must match."
+        )
+    model_file = pathlib.Path(run_dir) / MODEL_FILE
+    if not model_file.is_file():
+        raise ConfigError(f"--frozen-encoder needs a finished run; {run_dir} has no {MODEL_FILE} yet.")
+    return model_file
+
+
+def check_constructible(config: RunConfig) -> None:
+    """Raise a :class:`ConfigError` if the algorithm rejects the configuration or the env lacks the task protocol.
+
+    The algorithm's own checks run (without building networks) before a run folder exists, so that a sweep
+    reports every bad value before anything starts.
+    """
+    kwargs = constructor_kwargs(config)
+    check_hyperparameter_values(config)
+    env = make_checked_env(config)
+    try:
+        get_algorithm(config.algo).check(config, env, kwargs)
+    except TaskProtocolError as error:
+        raise ConfigError(f"{config.env_id}: {error}") from error
+    except (ValueError, TypeError, AssertionError) as error:
+        raise ConfigError(f"{config.algo} rejects the hyperparameters for {config.env_id}: {error}") from error
+    finally:
+        env.close()
+
+
+def check_hyperparameter_values(config: RunConfig) -> None:
+    """Raise a :class:`ConfigError` naming every hyperparameter (``policy_kwargs`` of PEARL included) whose
+    type or range is wrong, with the allowed values."""
+    hyperparams = {key: value for key, value in config.hyperparams.items() if key not in ("policy", "policy_kwargs")}
+    try:
+        check_arguments(
+            hyperparams,
+            get_algorithm(config.algo).rules,
+            defaults=constructor_defaults(config.algo),
+            source=f"the hyperparameters of {config.algo}",
+        )
+        if get_algorithm(config.algo).is_pearl:
+            check_arguments(
+                config.hyperparams["policy_kwargs"], CONTEXT_POLICY_RULES, source=f"policy_kwargs of {config.algo}"
+            )
+    except ValueError as error:
+        raise ConfigError(str(error)) from error
+
+
+def make_checked_env(config: RunConfig) -> gym.Env:
+    """The run's env, or a :class:`ConfigError` naming the ``env_kwargs`` the env refuses."""
+    allowed = env_arguments(config.env_id)
+    if allowed is not None:
+        check_keys(config.env_kwargs, allowed, f"env_kwargs of {config.env_id}")
+    try:
+        return config.make_env()
+    except (TypeError, ValueError, AssertionError) as error:
+        raise ConfigError(f"{config.env_id} refuses env_kwargs {config.env_kwargs}: {error}") from error
+
+
+def env_arguments(env_id: str) -> list[str] | None:
+    """The keyword arguments the env's constructor takes (None if it takes any, or cannot be inspected)."""
+    entry_point = gym.spec(env_id).entry_point
+    try:
+        creator = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+        parameters = inspect.signature(creator).parameters.values()
+    except (ValueError, TypeError, ImportError, AttributeError):
+        return None
+    if any(parameter.kind is inspect.Parameter.VAR_KEYWORD for parameter in parameters):
+        return None
+    return [parameter.name for parameter in parameters if parameter.name != "self"]
+
+
+def positive_int(name: str, value: Any) -> None:
+    """Raise a :class:`ConfigError` unless ``value`` is an integer >= 1."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value or value < 1:
+        raise ConfigError(f"{name} must be an integer >= 1, got {value!r}.")
+
+
+def constructor_kwargs(config: RunConfig) -> dict[str, Any]:
+    """The constructor arguments of the run's algorithm, with YAML values turned into Python ones."""
+    kwargs = dict(config.hyperparams)
+    policy_kwargs = dict(kwargs.pop("policy_kwargs"))
+    for key, module in CLASS_VALUED_POLICY_KWARGS.items():
+        if key in policy_kwargs:
+            policy_kwargs[key] = resolve_class(module, policy_kwargs[key], key)
+    if "rbf_range" in policy_kwargs:
+        policy_kwargs["rbf_range"] = tuple(policy_kwargs["rbf_range"])
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    kwargs["policy_kwargs"] = policy_kwargs
+    for key in get_algorithm(config.algo).set_by_train_py:  # RL2's trial explores as its meta-test does
+        kwargs[key] = getattr(config, key)
+    return kwargs
