@@ -12,7 +12,7 @@ import gymnasium as gym
 import torch as th
 
 from sb3_pearl.common.tasks import TaskProtocolError
-from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, check_arguments
+from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, COUNT, SIZE, check_arguments, check_value
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.checkpoints import MODEL_FILE
 from sb3_pearl_zoo.config_file import read_config
@@ -188,8 +188,7 @@ def resolve_config(
         frozen_encoder = str(check_encoder_source(algo, env_id, hyperparams, frozen_encoder))
         hyperparams["freeze_encoder"] = True
     save_freq = run_values["eval_freq"] if save_freq is None else save_freq
-    if int(save_freq) != save_freq or save_freq < 0:
-        raise ConfigError(f"save_freq must be an integer >= 0 (0: no checkpoints), got {save_freq!r}.")
+    check_value("save_freq", save_freq, COUNT, ConfigError, " (0: no checkpoints)")
     config = RunConfig(
         algo=algo,
         env_id=env_id,
@@ -304,8 +303,7 @@ def env_arguments(env_id: str) -> list[str] | None:
 
 def positive_int(name: str, value: Any) -> None:
     """Raise a :class:`ConfigError` unless ``value`` is an integer >= 1."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value or value < 1:
-        raise ConfigError(f"{name} must be an integer >= 1, got {value!r}.")
+    check_value(name, value, SIZE, ConfigError)
 
 
 def constructor_kwargs(config: RunConfig) -> dict[str, Any]:

@@ -32,6 +32,7 @@ from sb3_pearl.common.callbacks import EvaluationLog
 from sb3_pearl.common.evaluation import evaluate_on_tasks
 from sb3_pearl.common.guards import NonFiniteGuardCallback
 from sb3_pearl.common.tasks import check_task_protocol, sample_test_tasks
+from sb3_pearl.common.validation import check_value, integer
 from sb3_pearl_zoo.run_logger import make_run_logger
 from sb3_pearl_zoo.run_training import npz_is_complete
 from sb3_pearl_zoo.training_job import TrainingJob
@@ -61,10 +62,7 @@ def meta_test_tasks(make_env: Callable[[], gym.Env], task_set: dict[str, Any]) -
     first = settings["first_test_tasks"]
     if first is None:
         return tasks
-    if int(first) != first or not 1 <= first <= len(tasks):
-        raise ValueError(
-            f"first_test_tasks must be null or an integer in [1, n_test_tasks={len(tasks)}], got {first!r}."
-        )
+    check_value("first_test_tasks", first, integer(1, len(tasks)), note=f" (n_test_tasks={len(tasks)}) or null")
     return tasks[: int(first)]
 
 

@@ -1,4 +1,7 @@
-"""PEARL with several envs: tasks collecting side by side, the batched meta-test, and the time split."""
+"""PEARL with several envs: tasks collecting side by side, batched z inference (infer_z), the time split
+and the progress bar.
+
+The batched meta-test and its z estimates are in test_evaluation.py."""
 
 import gymnasium as gym
 import numpy as np
@@ -8,7 +11,7 @@ from conftest import tiny_pearl_kwargs
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 
-from sb3_pearl import PEARL, evaluate_meta
+from sb3_pearl import PEARL
 from sb3_pearl.pearl.pearl import task_waves
 
 ENV_ID = "SocialRL/PointRobot-v0"
@@ -85,31 +88,7 @@ def test_a_single_env_model_collects_one_task_at_a_time(point_env):
     assert model.num_timesteps == model.replay_buffer.sizes().sum() == 320
 
 
-# -- batched meta-test ------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def trained_model() -> PEARL:
-    model = PEARL(
-        "RBFContextPolicy",
-        gym.make(ENV_ID),
-        **tiny_pearl_kwargs(n_test_tasks=5, policy_kwargs={"net_arch": [32, 32], "encoder_net_arch": [32]}),
-    )
-    model.learn(total_timesteps=600)
-    return model
-
-
-@pytest.mark.parametrize("posterior", ["mean", "product"])
-@pytest.mark.parametrize("deterministic", [True, False])
-def test_batched_meta_test_gives_the_sequential_returns(trained_model, posterior, deterministic):
-    """Each task's exploration and evaluation are seeded per task, so the VecEnv's width changes nothing."""
-    settings = dict(n_explore_steps=30, n_eval_episodes=2, posterior=posterior, deterministic=deterministic, seed=11)
-    tasks = trained_model.test_tasks
-    sequential = evaluate_meta(trained_model, gym.make(ENV_ID), tasks, **settings)
-    for width in (5, 3):  # all tasks at once, and waves of 3 and 2 (one sub-env idle)
-        batched = evaluate_meta(trained_model, make_vec_env(ENV_ID, n_envs=width), tasks, **settings)
-        np.testing.assert_allclose(batched[0], sequential[0], rtol=1e-4)
-        np.testing.assert_array_equal(batched[1], sequential[1])
-
-
+# -- batched z inference (trained_model: conftest.py) -----------------------------------------------------
 def test_infer_z_row_j_is_adapt_with_seed_plus_j(trained_model):
     tasks = trained_model.test_tasks[:3]
     vec_env = make_vec_env(ENV_ID, n_envs=3)
@@ -154,69 +133,7 @@ def test_every_iteration_logs_its_cpu_seconds_per_phase(point_env):
         assert row["time/collect_s"] > 0 and row["time/train_s"] > 0 and row["time/eval_s"] >= 0
 
 
-# -- meta-test z estimates --------------------------------------------------------------------------------
-def test_estimates_of_one_exploration_share_it_and_online_follows_the_posterior(trained_model):
-    vec_env = make_vec_env(ENV_ID, n_envs=3)
-    for index, task in enumerate(trained_model.test_tasks[:3]):
-        vec_env.env_method("set_task", task, indices=[index])
-    short = trained_model.infer_z_estimates(vec_env, 20, ("mean", "product", "sample", "online"), seed=5)
-    for estimate in ("mean", "product"):
-        th.testing.assert_close(short[estimate], trained_model.infer_z(vec_env, 20, estimate, seed=5))
-    assert not th.allclose(short["sample"], short["product"])
-    # The point robot's episodes last 20 steps: within one episode the online exploration is the prior one,
-    # so its posterior draw is the sample estimate's; over two episodes it explores with a posterior z.
-    th.testing.assert_close(short["online"], short["sample"])
-    longer = trained_model.infer_z_estimates(vec_env, 40, ("sample", "online"), seed=5)
-    assert not th.allclose(longer["online"], longer["sample"])
-    with pytest.raises(ValueError, match="allowed: mean, product, sample, online"):
-        trained_model.infer_z_estimates(vec_env, 20, ("median",))
-
-
-def test_scoring_several_estimates_gives_each_one_its_own_meta_test(trained_model):
-    from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
-
-    settings = dict(n_explore_steps=30, n_eval_episodes=1, seed=3)
-    tasks = trained_model.test_tasks
-    scored = evaluate_meta_estimates(
-        trained_model, make_vec_env(ENV_ID, n_envs=5), tasks, ("mean", "online"), **settings
-    )
-    for estimate in ("mean", "online"):
-        alone = evaluate_meta(trained_model, gym.make(ENV_ID), tasks, posterior=estimate, **settings)
-        np.testing.assert_allclose(scored[estimate][0], alone[0], rtol=1e-4)
-
-
-def test_the_meta_test_callback_saves_every_estimate_and_the_plots_read_each(trained_model, tmp_path):
-    from stable_baselines3.common.callbacks import CallbackList
-
-    from sb3_pearl import MetaEvalCallback
-    from sb3_pearl_zoo.plots.runs import PlotError, load_evaluations
-
-    callback = MetaEvalCallback(
-        make_vec_env(ENV_ID, n_envs=5),
-        n_explore_steps=20,
-        log_path=str(tmp_path),
-        posterior="mean",
-        extra_posteriors=("product", "sample"),
-        verbose=0,
-    )
-    CallbackList([callback]).init_callback(trained_model)
-    for evaluation in range(1, 3):
-        callback.num_timesteps = 100 * evaluation  # as if training had advanced between the meta-tests
-        callback.on_iteration_end()
-    with np.load(tmp_path / "evaluations.npz") as data:
-        assert data["task_returns_product"].shape == data["task_returns_sample"].shape == (2, 5, 1)
-        own = data["task_returns"]
-    product = load_evaluations(tmp_path, "rbf_pearl", posterior="product")
-    np.testing.assert_allclose(
-        product.task_returns, np.load(tmp_path / "evaluations.npz")["task_returns_product"][..., 0]
-    )
-    np.testing.assert_allclose(load_evaluations(tmp_path, "rbf_pearl", posterior="mean").task_returns, own[..., 0])
-    with pytest.raises(PlotError, match="no meta-test with the 'online' z estimate; it scored mean, product, sample"):
-        load_evaluations(tmp_path, "rbf_pearl", posterior="online")
-    with pytest.raises(ValueError, match="name each estimate once"):
-        MetaEvalCallback(gym.make(ENV_ID), posterior="mean", extra_posteriors=("mean",))
-
-
+# -- the progress bar -------------------------------------------------------------------------------------
 def test_the_progress_bar_counts_the_steps_that_count(monkeypatch):
     from sb3_pearl.pearl.pearl import TimestepProgressBarCallback
 

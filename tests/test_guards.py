@@ -6,8 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from conftest import tiny_config
 from stable_baselines3.common.vec_env import DummyVecEnv
-from test_train import tiny_config
 
 from sb3_pearl import PEARL
 from sb3_pearl.common.atomic_files import save_model

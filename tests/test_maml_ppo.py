@@ -1,9 +1,12 @@
-"""MAML-PPO on the point robot: the inner step, the outer gradient, save/load, determinism, evaluation, bad input."""
+"""MAML-PPO on the point robot: the inner step, the outer gradient, learning runs, determinism, baselines, bad input.
+
+Save/load is in test_save_load.py, evaluate_maml and MAMLEvalCallback in test_evaluation.py."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from conftest import parameters_of, tiny_maml_kwargs
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
@@ -15,7 +18,6 @@ from sb3_pearl.common.tasks import sample_task_sets
 from sb3_pearl.maml_ppo import (
     MAMLPPO,
     EpisodeBatch,
-    MAMLEvalCallback,
     discounted_returns,
     evaluate_maml,
     fit_linear_baseline,
@@ -24,26 +26,6 @@ from sb3_pearl.maml_ppo import (
 
 POINT = "SocialRL/PointRobot-v0"
 EPISODE = 20  # the point robot's episode length
-
-
-def tiny_maml_kwargs(**overrides) -> dict:
-    """A MAML-PPO configuration whose meta-iteration is 2 tasks x (2 + 2) episodes = 160 steps."""
-    kwargs = dict(
-        meta_batch_size=2,
-        n_inner_episodes=2,
-        n_outer_episodes=2,
-        n_outer_epochs=2,
-        n_train_tasks=4,
-        n_test_tasks=2,
-        seed=0,
-        policy_kwargs=dict(net_arch=[16]),
-    )
-    kwargs.update(overrides)
-    return kwargs
-
-
-def parameters_of(model: MAMLPPO) -> dict[str, th.Tensor]:
-    return {name: parameter.detach().clone() for name, parameter in model.policy.named_parameters()}
 
 
 def random_batch(n_tasks: int = 3, n_episodes: int = 2, n_steps: int = 5, seed: int = 0) -> EpisodeBatch:
@@ -61,8 +43,9 @@ def random_batch(n_tasks: int = 3, n_episodes: int = 2, n_steps: int = 5, seed: 
 
 
 @pytest.fixture
-def model(point_env) -> MAMLPPO:
-    return MAMLPPO("MlpPolicy", point_env, **tiny_maml_kwargs())
+def model(maml_model) -> MAMLPPO:
+    """conftest's maml_model, under the name these tests use."""
+    return maml_model
 
 
 # -- the inner step ---------------------------------------------------------------------------------------
@@ -242,53 +225,6 @@ def test_tasks_are_drawn_as_pearl_draws_them(model):
     np.testing.assert_array_equal(np.stack(model.train_tasks), np.stack(train_tasks))
     np.testing.assert_array_equal(np.stack(model.test_tasks), np.stack(test_tasks))
     assert not np.isin(np.stack(model.test_tasks), np.stack(model.train_tasks)).any()
-
-
-def test_save_load_identity(model, point_env, tmp_path):
-    model.learn(total_timesteps=160)
-    model.save(tmp_path / "maml")
-    loaded = MAMLPPO.load(tmp_path / "maml", env=gym.make(POINT))
-    for name, value in parameters_of(model).items():
-        assert th.equal(value, dict(loaded.policy.named_parameters())[name]), name
-    np.testing.assert_array_equal(np.stack(loaded.train_tasks), np.stack(model.train_tasks))
-    np.testing.assert_array_equal(np.stack(loaded.test_tasks), np.stack(model.test_tasks))
-    assert (loaded.n_iterations, loaded.num_timesteps, loaded.inner_lr) == (1, 160, model.inner_lr)
-    obs = np.random.default_rng(0).uniform(-1, 1, size=(5, 2)).astype(np.float32)
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
-    for candidate in (model, loaded):
-        point_env.unwrapped.set_task(model.test_tasks[0])
-        candidate.adapt(point_env, n_steps=40, seed=5)
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
-    # Adapted parameters are not saved: a model saved after adapt() loads as theta.
-    model.save(tmp_path / "adapted")
-    assert MAMLPPO.load(tmp_path / "adapted").adapted_parameters is None
-
-
-# -- evaluation ---------------------------------------------------------------------------------------------
-def test_evaluate_maml_restores_theta_and_is_seeded(model):
-    eval_env = gym.make(POINT)
-    obs = np.zeros((1, 2), dtype=np.float32)
-    before, _ = model.predict(obs, deterministic=True)
-    returns, lengths = evaluate_maml(model, eval_env, model.test_tasks, n_explore_steps=30, seed=0)
-    again, _ = evaluate_maml(model, eval_env, model.test_tasks, n_explore_steps=30, seed=0)
-    assert returns.shape == lengths.shape == (2, 1)
-    assert (lengths == EPISODE).all()
-    np.testing.assert_array_equal(returns, again)
-    assert model.adapted_parameters is None
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], before)
-
-
-def test_evaluations_npz_has_the_evaluation_log_layout(model, tmp_path):
-    evaluation = MAMLEvalCallback(gym.make(POINT), eval_freq=1, n_explore_steps=30, log_path=str(tmp_path), verbose=0)
-    model.learn(total_timesteps=300, callback=evaluation)
-    with np.load(tmp_path / "evaluations.npz") as data:
-        assert set(data.files) == {"timesteps", "iterations", "results", "ep_lengths", "task_returns"}
-        np.testing.assert_array_equal(data["timesteps"], [160, 320])
-        np.testing.assert_array_equal(data["iterations"], [1, 2])
-        assert data["task_returns"].shape == (2, 2, 1)
-        assert data["results"].shape == data["ep_lengths"].shape == (2, 2)
-        assert (data["ep_lengths"] == EPISODE).all()
-        np.testing.assert_array_equal(data["results"], data["task_returns"].reshape(2, 2))
 
 
 # -- baselines and advantages -------------------------------------------------------------------------------

@@ -1,4 +1,7 @@
-"""PEARL end to end on the point robot: learning runs, logging, adaptation, evaluation, bad input."""
+"""PEARL end to end on the point robot: learning runs, logging, adaptation, bad input, precision, the frozen
+encoder, the KL's reduction, context reward normalisation, the reward decoder.
+
+Save/load is in test_save_load.py, evaluate_meta, evaluate_meta_estimates and MetaEvalCallback in test_evaluation.py."""
 
 import gymnasium as gym
 import numpy as np
@@ -7,7 +10,7 @@ import torch as th
 from conftest import tiny_pearl_kwargs
 from stable_baselines3.common.logger import configure
 
-from sb3_pearl import PEARL, MetaEvalCallback, TaskProtocolError, evaluate_meta
+from sb3_pearl import PEARL, TaskProtocolError
 
 POLICIES = [
     ("ContextPolicy", {}),
@@ -83,26 +86,6 @@ def test_adapt_posterior_mean_is_the_mean_of_factor_means(point_env):
     z_mean = model.adapt(point_env, n_steps=25, posterior="mean", seed=0)
     z_product = model.adapt(point_env, n_steps=25, posterior="product", seed=0)
     assert not np.allclose(z_mean, z_product)
-
-
-def test_evaluate_meta_and_callback_write_evaluations(point_env, tmp_path):
-    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
-    callback = MetaEvalCallback(
-        gym.make("SocialRL/PointRobot-v0"), eval_freq=1, n_explore_steps=20, log_path=str(tmp_path)
-    )
-    model.learn(total_timesteps=300, callback=callback)
-    data = np.load(tmp_path / "evaluations.npz")
-    assert data["timesteps"].tolist() == [240, 320]
-    assert data["iterations"].tolist() == [1, 2]
-    assert data["results"].shape == data["ep_lengths"].shape == (2, 2)
-    assert data["task_returns"].shape == (2, 2, 1)
-    assert (data["ep_lengths"] == 20).all()
-    z_before = model.policy.z.clone()
-    returns, lengths = evaluate_meta(model, point_env, model.test_tasks, n_explore_steps=20, n_eval_episodes=2, seed=0)
-    assert returns.shape == lengths.shape == (2, 2)
-    assert th.equal(z_before, model.policy.z)
-    again, _ = evaluate_meta(model, point_env, model.test_tasks, n_explore_steps=20, n_eval_episodes=2, seed=0)
-    np.testing.assert_array_equal(returns, again)
 
 
 def test_learn_refuses_a_budget_that_only_covers_the_initial_collection(point_env):
@@ -284,19 +267,6 @@ def test_the_constructor_names_every_bad_argument(point_env, argument, message):
         kwargs["policy_kwargs"] = {**tiny_pearl_kwargs()["policy_kwargs"], **argument["policy_kwargs"]}
     with pytest.raises(ValueError, match=message):
         PEARL("RBFContextPolicy", point_env, **kwargs)
-
-
-def test_an_estimates_score_does_not_depend_on_which_estimate_is_the_runs_own(point_env):
-    from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
-
-    model = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs())
-    model.learn(240)
-    kwargs = dict(n_explore_steps=20, seed=0)
-    product_first = evaluate_meta_estimates(model, point_env, model.test_tasks, ["product", "mean"], **kwargs)
-    mean_first = evaluate_meta_estimates(model, point_env, model.test_tasks, ["mean", "product"], **kwargs)
-    for estimate in ("product", "mean"):
-        np.testing.assert_array_equal(product_first[estimate][0], mean_first[estimate][0])
-    assert not np.array_equal(product_first["product"][0], product_first["mean"][0])
 
 
 # -- the auxiliary reward decoder (off by default) ---------------------------------------------------------

@@ -1,4 +1,7 @@
-"""RL2: trials keep the recurrent state across episode ends and reset it between trials; GRU; save/load."""
+"""RL2: trials keep the recurrent state across episode ends and reset it between trials; GRU; seeding; bad input;
+learning.
+
+Save/load is in test_save_load.py, the seeded meta-test (evaluate_rl2) in test_evaluation.py."""
 
 from __future__ import annotations
 
@@ -6,25 +9,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from conftest import tiny_rl2
 
 from sb3_pearl.rl2 import RL2, GRUWithLSTMInterface, RL2TrialWrapper, evaluate_rl2
 from sb3_pearl.rl2.trial import EVALUATE, EXPLORE
 
 ENV_ID = "SocialRL/PointRobot-v0"  # 20-step episodes
 EPISODE = 20
-TINY = {
-    "n_train_tasks": 4,
-    "n_test_tasks": 2,
-    "n_explore_steps": 30,
-    "n_steps": 100,
-    "batch_size": 50,
-    "n_epochs": 2,
-    "policy_kwargs": {"lstm_hidden_size": 8, "net_arch": [8]},
-}
-
-
-def tiny_rl2(seed: int = 0, **kwargs) -> RL2:
-    return RL2("GRUPolicy", gym.make(ENV_ID), seed=seed, **{**TINY, **kwargs})
 
 
 def test_a_trial_is_exploration_then_one_episode_with_feedback_in_the_observation():
@@ -90,36 +81,6 @@ def test_gru_interface_matches_a_plain_gru():
     # The optimizer holds the GRUs' parameters (and nothing else).
     optimised = {id(p) for group in model.policy.optimizer.param_groups for p in group["params"]}
     assert optimised == {id(p) for p in model.policy.parameters()}
-
-
-def test_save_load_identity(tmp_path):
-    model = tiny_rl2()
-    model.learn(200)
-    model.save(tmp_path / "rl2.zip")
-    loaded = RL2.load(tmp_path / "rl2.zip", env=gym.make(ENV_ID))
-    for (name, saved), restored in zip(
-        model.policy.state_dict().items(), loaded.policy.state_dict().values(), strict=True
-    ):
-        assert th.equal(saved, restored), name
-    assert loaded.n_explore_steps == 30 and len(loaded.train_tasks) == 4
-    for original, restored in zip(model.test_tasks, loaded.test_tasks, strict=True):
-        np.testing.assert_array_equal(original, restored)
-    before, _ = evaluate_rl2(model, gym.make(ENV_ID), model.test_tasks, seed=0)
-    after, _ = evaluate_rl2(loaded, gym.make(ENV_ID), loaded.test_tasks, seed=0)
-    np.testing.assert_array_equal(before, after)
-    loaded.learn(100)  # the plain env became a trial env again
-
-
-def test_meta_test_is_reproducible_and_leaves_the_global_random_state():
-    model = tiny_rl2()
-    th.manual_seed(123)
-    returns, lengths = evaluate_rl2(model, gym.make(ENV_ID), model.test_tasks, seed=0)
-    after = th.rand(1)
-    th.manual_seed(123)
-    again, _ = evaluate_rl2(model, gym.make(ENV_ID), model.test_tasks, seed=0)
-    assert th.equal(after, th.rand(1))
-    assert returns.shape == lengths.shape == (2, 1) and np.all(lengths == EPISODE)
-    np.testing.assert_array_equal(returns, again)
 
 
 def test_same_seed_same_training():

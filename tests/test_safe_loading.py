@@ -12,9 +12,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from conftest import tiny_pearl_kwargs
+from conftest import CrashAfterIteration, tiny_config, tiny_pearl_kwargs
 from stable_baselines3.common.callbacks import BaseCallback
-from test_train import CrashAfterIteration, tiny_config
 
 from sb3_pearl import PEARL
 from sb3_pearl.common.safe_storage import from_plain, to_plain

@@ -1,4 +1,7 @@
-"""Save/load: identical adapted actions in a fresh process, buffers, optimizers, space mismatches."""
+"""Save/load of every algorithm: PEARL (identical adapted actions in a fresh process, buffers, optimizers,
+space mismatches), RL2 and MAML-PPO (the same parameters, tasks and meta-test after loading).
+
+Loading without unpickling anything is in test_safe_loading.py."""
 
 import subprocess
 import sys
@@ -8,9 +11,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from conftest import tiny_pearl_kwargs
+from conftest import parameters_of, tiny_pearl_kwargs, tiny_rl2
 
 from sb3_pearl import PEARL
+from sb3_pearl.maml_ppo import MAMLPPO
+from sb3_pearl.rl2 import RL2, evaluate_rl2
+
+POINT = "SocialRL/PointRobot-v0"
 
 ADAPT_AND_ACT = textwrap.dedent(
     """
@@ -38,6 +45,7 @@ def adapted_actions(model: PEARL, env: gym.Env) -> np.ndarray:
     return model.predict(obs, deterministic=True)[0]
 
 
+# -- PEARL ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("policy", ["ContextPolicy", "RBFContextPolicy"])
 def test_adapted_actions_identical_in_a_fresh_process(tmp_path, point_env, policy):
     model = PEARL(policy, point_env, device="cpu", **tiny_pearl_kwargs())
@@ -103,3 +111,47 @@ def test_loading_with_different_spaces_is_an_error(tmp_path, point_env):
     wider.observation_space = wider.unwrapped.observation_space
     with pytest.raises(ValueError, match="Observation spaces do not match"):
         PEARL.load(tmp_path / "model", env=wider)
+
+
+# -- RL2 --------------------------------------------------------------------------------------------------
+def test_rl2_save_load_identity(tmp_path):
+    model = tiny_rl2()
+    model.learn(200)
+    model.save(tmp_path / "rl2.zip")
+    loaded = RL2.load(tmp_path / "rl2.zip", env=gym.make(POINT))
+    for (name, saved), restored in zip(
+        model.policy.state_dict().items(), loaded.policy.state_dict().values(), strict=True
+    ):
+        assert th.equal(saved, restored), name
+    assert loaded.n_explore_steps == 30 and len(loaded.train_tasks) == 4
+    for original, restored in zip(model.test_tasks, loaded.test_tasks, strict=True):
+        np.testing.assert_array_equal(original, restored)
+    before, _ = evaluate_rl2(model, gym.make(POINT), model.test_tasks, seed=0)
+    after, _ = evaluate_rl2(loaded, gym.make(POINT), loaded.test_tasks, seed=0)
+    np.testing.assert_array_equal(before, after)
+    loaded.learn(100)  # the plain env became a trial env again
+
+
+# -- MAML-PPO ---------------------------------------------------------------------------------------------
+def test_maml_ppo_save_load_identity(maml_model, point_env, tmp_path):
+    maml_model.learn(total_timesteps=160)
+    maml_model.save(tmp_path / "maml")
+    loaded = MAMLPPO.load(tmp_path / "maml", env=gym.make(POINT))
+    for name, value in parameters_of(maml_model).items():
+        assert th.equal(value, dict(loaded.policy.named_parameters())[name]), name
+    np.testing.assert_array_equal(np.stack(loaded.train_tasks), np.stack(maml_model.train_tasks))
+    np.testing.assert_array_equal(np.stack(loaded.test_tasks), np.stack(maml_model.test_tasks))
+    assert (loaded.n_iterations, loaded.num_timesteps, loaded.inner_lr) == (1, 160, maml_model.inner_lr)
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(5, 2)).astype(np.float32)
+    np.testing.assert_array_equal(
+        loaded.predict(obs, deterministic=True)[0], maml_model.predict(obs, deterministic=True)[0]
+    )
+    for candidate in (maml_model, loaded):
+        point_env.unwrapped.set_task(maml_model.test_tasks[0])
+        candidate.adapt(point_env, n_steps=40, seed=5)
+    np.testing.assert_array_equal(
+        loaded.predict(obs, deterministic=True)[0], maml_model.predict(obs, deterministic=True)[0]
+    )
+    # Adapted parameters are not saved: a model saved after adapt() loads as theta.
+    maml_model.save(tmp_path / "adapted")
+    assert MAMLPPO.load(tmp_path / "adapted").adapted_parameters is None

@@ -1,9 +1,11 @@
-"""train.py end to end on the point robot: run folders, config round trip, resume, bad input."""
+"""train.py end to end on the point robot: a tiny run of every algorithm, the CLI's options (--precision,
+--frozen-encoder, --eval-also, --progress, ...), bad input and options that differ from a resumed run, plots
+from tiny runs.
+
+Run folders (finding, continuing and resuming runs, config.yml) are in test_run_folders.py."""
 
 from __future__ import annotations
 
-import dataclasses
-import pathlib
 import re
 
 import gymnasium as gym
@@ -11,110 +13,25 @@ import numpy as np
 import pytest
 import torch as th
 import yaml
+from conftest import TINY_ARGS, TINY_SAC, CrashAfterIteration, tiny_config, train_cli
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback
 
-# train.py and research/ live at the repository root, which pytest makes importable (setup.cfg: pythonpath = .).
+# train.py lives at the repository root, which pytest makes importable (setup.cfg: pythonpath = .).
 import train
-from research.scripts.export_runs import export
-from sb3_pearl import PEARL, IterationCallback
+from sb3_pearl import PEARL
 from sb3_pearl.maml_ppo import MAMLPPO
 from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
 from sb3_pearl.rl2 import RL2
 from sb3_pearl_zoo.experiment import (
     ALGORITHMS,
     PEARL_ALGORITHMS,
-    find_run,
     read_config,
     resolve_config,
-    resume,
     run,
-    run_or_continue,
-    same_config,
-    write_config,
 )
-from sb3_pearl_zoo.hyperparams import ConfigError, parse_overrides
-from sb3_pearl_zoo.registry import canonical_name
+from sb3_pearl_zoo.hyperparams import parse_overrides
 
 ENV_ID = "SocialRL/PointRobot-v0"
-# A few hundred steps: 160 initial steps, then iterations of 80 steps with 4 gradient steps each.
-TINY_PEARL = [
-    "n_train_tasks:4",
-    "n_test_tasks:2",
-    "latent_dim:2",
-    "n_initial_steps:40",
-    "n_tasks_per_iteration:2",
-    "n_prior_steps:20",
-    "n_extra_posterior_steps:20",
-    "gradient_steps:4",
-    "meta_batch_size:2",
-    "batch_size:8",
-    "context_batch_size:5",
-    "policy_kwargs.net_arch:[16, 16]",
-    "policy_kwargs.encoder_net_arch:[16]",
-]
-TINY_SAC = [
-    "n_test_tasks:2",
-    "learning_starts:20",
-    "batch_size:8",
-    "gradient_steps:1",
-    "policy_kwargs.net_arch:[16]",
-]
-TINY_ARGS = {
-    **{algo: (["-n", "480", "--eval-freq", "2", "--n-explore-steps", "20"], TINY_PEARL) for algo in PEARL_ALGORITHMS},
-    "sac200": (["-n", "60"], TINY_SAC),
-    "sac": (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "first_test_tasks:2"]),
-    **{
-        algo: (["-n", "80", "--eval-freq", "40"], [*TINY_SAC, "n_train_tasks:3"])
-        for algo in ("oracle_sac", "blind_sac")
-    },
-    "maml_ppo": (
-        ["-n", "160", "--eval-freq", "1", "--n-explore-steps", "20"],
-        [
-            "n_train_tasks:4",
-            "n_test_tasks:2",
-            "meta_batch_size:2",
-            "n_inner_episodes:1",
-            "n_outer_epochs:1",
-            "policy_kwargs.net_arch:[8]",
-        ],
-    ),
-    "rl2": (
-        ["-n", "80", "--eval-freq", "40", "--n-explore-steps", "20"],
-        [
-            "n_train_tasks:3",
-            "n_test_tasks:2",
-            "n_steps:40",
-            "batch_size:20",
-            "n_epochs:1",
-            "policy_kwargs.lstm_hidden_size:8",
-        ],
-    ),
-}
-
-
-def train_cli(log_folder: pathlib.Path, algo: str, *extra: str) -> int:
-    """train.py's main() in-process (its exit status) on the point robot with a tiny configuration."""
-    cli_args, params = TINY_ARGS[canonical_name(algo)]
-    argv = ["--algo", algo, "--env", ENV_ID, "-f", str(log_folder), "-v", "0", *cli_args, *extra]
-    return train.main([*argv, "-params", *params])
-
-
-def tiny_config(algo: str = "vanilla_pearl", **kwargs):
-    """The configuration train_cli() resolves, for the in-process API."""
-    cli_args, params = TINY_ARGS[algo]
-    n_timesteps = int(cli_args[1])
-    eval_freq = int(cli_args[3]) if "--eval-freq" in cli_args else None
-    explore = {"n_explore_steps": 20} if algo in (*PEARL_ALGORITHMS, "rl2", "maml_ppo") else {}
-    return resolve_config(
-        algo,
-        ENV_ID,
-        overrides=parse_overrides(params),
-        n_timesteps=n_timesteps,
-        eval_freq=eval_freq,
-        **explore,
-        **kwargs,
-    )
 
 
 @pytest.mark.parametrize("algo", ALGORITHMS)
@@ -158,52 +75,6 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
         assert model.num_timesteps == 80 and not (run_dir / "checkpoint").exists()
 
 
-def test_multitask_sac_resumes_from_its_last_checkpoint(tmp_path):
-    config = tiny_config("oracle_sac", save_freq=40)
-
-    with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps(60)])
-    killed = tmp_path / "oracle_sac" / "SocialRL-PointRobot-v0_1"
-    # The point robot's episodes are 20 steps: the checkpoint is the episode end at step 40.
-    assert SAC.load(killed / "checkpoint" / "model.zip").num_timesteps == 40
-    resume(killed, verbose=0)
-    assert SAC.load(killed / "model.zip").num_timesteps == 80
-    with np.load(killed / "evaluations.npz") as evaluations:
-        assert list(evaluations["timesteps"]) == [40, 80]
-    assert not (killed / "checkpoint").exists()
-
-
-def test_maml_ppo_resumes_where_the_killed_run_stopped(tmp_path):
-    config = tiny_config("maml_ppo", save_freq=1)
-    straight = run(config, tmp_path / "straight", verbose=0)
-    with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashAfterIteration(1)])
-    killed = tmp_path / "killed" / "maml_ppo" / "SocialRL-PointRobot-v0_1"
-    assert MAMLPPO.load(killed / "checkpoint" / "model.zip").n_iterations == 1
-    resume(killed, verbose=0)
-    resumed_model, straight_model = MAMLPPO.load(killed / "model.zip"), MAMLPPO.load(straight / "model.zip")
-    assert resumed_model.num_timesteps == straight_model.num_timesteps == 160
-    for (name, resumed), straight_parameter in zip(
-        resumed_model.policy.state_dict().items(), straight_model.policy.state_dict().values(), strict=True
-    ):
-        assert th.equal(resumed, straight_parameter), name
-    with np.load(killed / "evaluations.npz") as resumed, np.load(straight / "evaluations.npz") as uninterrupted:
-        np.testing.assert_array_equal(resumed["task_returns"], uninterrupted["task_returns"])
-
-
-def test_rl2_resumes_from_its_last_checkpoint(tmp_path):
-    config = tiny_config("rl2", save_freq=40)
-
-    with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps(60)])
-    killed = tmp_path / "rl2" / "SocialRL-PointRobot-v0_1"
-    assert RL2.load(killed / "checkpoint" / "model.zip").num_timesteps == 40  # the first rollout's end
-    resume(killed, verbose=0)
-    assert RL2.load(killed / "model.zip").num_timesteps == 80
-    with np.load(killed / "evaluations.npz") as evaluations:
-        assert list(evaluations["timesteps"]) == [40, 80]
-
-
 def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
     assert train_cli(tmp_path / "source", "rbf_pearl") == 0
     source = tmp_path / "source" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
@@ -245,196 +116,6 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
         train.main([*argv, "--frozen-encoder", str(source), "-params", *params, *extra])
     assert error.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "frozen").exists()
-
-
-def test_export_copies_the_small_files_of_finished_runs_once(tmp_path):
-    assert train_cli(tmp_path / "runs", "sac200") == 0
-    with pytest.raises(KeyboardInterrupt):
-        run(tiny_config("rbf_pearl", save_freq=1), tmp_path / "runs", verbose=0, callbacks=[CrashAfterIteration(1)])
-    copied, unfinished = export(tmp_path / "runs", tmp_path / "results")
-    assert [path.parent.name for path in copied] == ["sac200"] and [path.parent.name for path in unfinished] == [
-        "rbf_pearl"
-    ]
-    exported = tmp_path / "results" / "sac200" / "SocialRL-PointRobot-v0_1"
-    assert sorted(path.name for path in exported.iterdir()) == ["config.yml", "evaluations.npz", "progress.csv"]
-    assert export(tmp_path / "runs", tmp_path / "results")[0] == []  # already there
-
-
-def test_run_folders_count_up(tmp_path):
-    for _ in range(2):
-        assert train_cli(tmp_path, "sac200", "-params", "n_test_tasks:1") == 0
-    assert sorted(path.name for path in (tmp_path / "sac200").iterdir()) == [
-        "SocialRL-PointRobot-v0_1",
-        "SocialRL-PointRobot-v0_2",
-    ]
-
-
-def test_config_round_trip(tmp_path):
-    assert train_cli(tmp_path, "rbf_pearl", "--seed", "3") == 0
-    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
-    with (run_dir / "config.yml").open() as file:
-        content = yaml.safe_load(file)
-    assert content["seed"] == 3 and content["scale"] == "cpu" and content["algo"] == "rbf_pearl"
-    assert content["command"][content["command"].index("--seed") + 1] == "3"
-    assert set(content["versions"]) >= {"sb3_pearl", "stable_baselines3", "torch", "gymnasium"}
-    config = read_config(run_dir)
-    assert config == tiny_config("rbf_pearl", seed=3)
-    # Every constructor argument is recorded, defaults included, and the model was built with them.
-    model = PEARL.load(run_dir / "model.zip")
-    for key in ("kl_lambda", "reward_scale", "tau", "gamma", "buffer_size", "latent_dim", "context_batch_size"):
-        assert getattr(model, key) == config.hyperparams[key], key
-    assert model.policy.latent_transform == "rbf"
-    assert list(model.policy.actor.transform.centres.shape) == [2, DEFAULT_N_RBF]
-
-
-class CrashAfterSteps(BaseCallback):
-    """Raises once the model has taken ``steps`` environment steps."""
-
-    def __init__(self, steps: int):
-        super().__init__()
-        self.steps = steps
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps == self.steps:
-            raise KeyboardInterrupt("simulated kill")
-        return True
-
-
-class CrashAfterIteration(IterationCallback):
-    """Raises once the model has finished ``iteration`` iterations (after that iteration's checkpoint)."""
-
-    def __init__(self, iteration: int):
-        super().__init__()
-        self.iteration = iteration
-
-    def _on_iteration_logged(self) -> None:
-        if self.model.n_iterations == self.iteration:
-            raise KeyboardInterrupt("simulated kill")
-
-
-# Columns that measure the machine, not the run: they differ between any two runs.
-TIMING_COLUMNS = ("time/fps", "time/time_elapsed", "time/cpu_seconds", "time/collect_s", "time/train_s", "time/eval_s")
-
-
-def assert_same_run(folder: pathlib.Path, reference: pathlib.Path) -> None:
-    """The final files of two runs hold the same model, evaluations and log rows."""
-    model, expected = PEARL.load(folder / "model.zip"), PEARL.load(reference / "model.zip")
-    for key in ("num_timesteps", "n_iterations", "_n_updates", "_episode_num"):
-        assert getattr(model, key) == getattr(expected, key), key
-    for (name, value), expected_value in zip(
-        model.policy.state_dict().items(), expected.policy.state_dict().values(), strict=True
-    ):
-        assert th.equal(value, expected_value), name
-    with np.load(folder / "evaluations.npz") as found, np.load(reference / "evaluations.npz") as wanted:
-        assert found.files == wanted.files
-        for key in wanted.files:
-            np.testing.assert_array_equal(found[key], wanted[key], err_msg=key)
-    assert progress_without_timing(folder) == progress_without_timing(reference)
-
-
-def progress_without_timing(folder: pathlib.Path) -> list[dict[str, str]]:
-    lines = (folder / "progress.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    return [
-        {key: value for key, value in zip(header, line.split(","), strict=True) if key not in TIMING_COLUMNS}
-        for line in lines[1:]
-    ]
-
-
-def test_resume_continues_where_the_killed_run_stopped(tmp_path):
-    config = tiny_config("rbf_pearl", save_freq=1)
-    straight = run(config, tmp_path / "straight", verbose=0)
-    with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashAfterIteration(3)])
-    killed = tmp_path / "killed" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
-    assert (killed / "checkpoint" / "model.zip").is_file() and not (killed / "model.zip").exists()
-    assert PEARL.load(killed / "checkpoint" / "model.zip").n_iterations == 3
-    resume(killed, verbose=0)
-
-    # The counters continue, and with the restored random states the resumed run is the uninterrupted one.
-    assert_same_run(killed, straight)
-    steps = [line.split(",") for line in (killed / "progress.csv").read_text().splitlines()]
-    column = steps[0].index("time/total_timesteps")
-    assert [int(row[column]) for row in steps[1:]] == [240, 320, 400, 480]
-
-
-def test_resume_of_sac_baselines_skips_finished_tasks(tmp_path):
-    config = tiny_config("sac200")
-
-    class CrashOnSecondTask(IterationCallback):
-        def _on_training_start(self) -> None:
-            if (self.model.logger.dir or "").endswith("task_01"):
-                raise KeyboardInterrupt("simulated kill")
-
-    straight = run(config, tmp_path / "straight", verbose=0)
-    with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path / "killed", verbose=0, callbacks=[CrashOnSecondTask()])
-    killed = tmp_path / "killed" / "sac200" / "SocialRL-PointRobot-v0_1"
-    assert (killed / "tasks" / "task_00" / "result.npz").is_file()
-    assert not (killed / "evaluations.npz").exists()
-    resume(killed, verbose=0)
-    with np.load(killed / "evaluations.npz") as resumed, np.load(straight / "evaluations.npz") as uninterrupted:
-        np.testing.assert_array_equal(resumed["task_returns"], uninterrupted["task_returns"])
-
-
-def test_resume_of_a_finished_run_is_an_error(tmp_path):
-    run_dir = run(tiny_config("sac200"), tmp_path, verbose=0)
-    with pytest.raises(ConfigError, match="is finished"):
-        resume(run_dir, verbose=0)
-
-
-def test_continue_skips_finished_runs_resumes_killed_ones_and_starts_missing_ones(tmp_path):
-    config = tiny_config("rbf_pearl", save_freq=1)
-    other_seed = tiny_config("rbf_pearl", save_freq=1, seed=1)
-    assert find_run(tmp_path, config) is None
-    with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path, verbose=0, callbacks=[CrashAfterIteration(3)])
-    killed = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
-    assert find_run(tmp_path, config) == killed
-    assert find_run(tmp_path, other_seed) is None  # another seed is another run
-    assert find_run(tmp_path, dataclasses.replace(config, device="cpu")) == killed  # the device is not the run
-
-    assert run_or_continue(config, tmp_path, verbose=0) == (killed, "resumed")
-    assert PEARL.load(killed / "model.zip").num_timesteps == config.n_timesteps
-    assert run_or_continue(config, tmp_path, verbose=0) == (killed, "skipped")
-    started, action = run_or_continue(other_seed, tmp_path, verbose=0)
-    assert (started.name, action) == ("SocialRL-PointRobot-v0_2", "started")
-    assert sorted(path.name for path in (tmp_path / "rbf_pearl").iterdir()) == [killed.name, started.name]
-
-
-def test_config_yml_appears_only_when_complete(tmp_path, monkeypatch):
-    # Parallel sweep runs read each other's config.yml (find_run) while one is being written: the file
-    # must appear whole, never empty or half-dumped.
-    config = tiny_config("rbf_pearl")
-    exists_while_dumping = []
-    real_dump = yaml.safe_dump
-
-    def watching_dump(*args, **kwargs):
-        exists_while_dumping.append((tmp_path / "config.yml").exists())
-        return real_dump(*args, **kwargs)
-
-    monkeypatch.setattr(yaml, "safe_dump", watching_dump)
-    write_config(tmp_path, config, ["train.py"])
-    assert exists_while_dumping == [False]
-    assert [path.name for path in tmp_path.iterdir()] == ["config.yml"]
-    assert read_config(tmp_path) == config
-    (tmp_path / "config.yml").write_text("")
-    with pytest.raises(ConfigError, match=r"does not hold a run configuration .* it holds None"):
-        read_config(tmp_path)
-
-
-def test_a_config_from_before_a_new_argument_is_the_same_run():
-    # freeze_encoder was added to PEARL after runs had written their config.yml without it: such a run
-    # is the same run as today's resolved config (the argument at its default), not a new one.
-    config = resolve_config("rbf_pearl", "SocialRL/PointRobot-v0", device="cpu")
-    older = dataclasses.replace(
-        config, hyperparams={key: value for key, value in config.hyperparams.items() if key != "freeze_encoder"}
-    )
-    assert same_config(older, config) and same_config(config, older)
-    # At a value other than the default it is another run.
-    frozen = dataclasses.replace(config, hyperparams={**config.hyperparams, "freeze_encoder": True})
-    assert not same_config(older, frozen)
-    assert not same_config(config, resolve_config("rbf_pearl", "SocialRL/PointRobot-v0", seed=1, device="cpu"))
 
 
 @pytest.mark.parametrize(

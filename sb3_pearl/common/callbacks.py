@@ -130,6 +130,28 @@ class EvaluationLog:
             }
         return len(self.timesteps)
 
+    def record(
+        self,
+        callback: BaseCallback,
+        iteration: int | None,
+        returns: np.ndarray,
+        lengths: np.ndarray,
+        what: str,
+        key: str,
+        log_path: str | None,
+        extra_returns: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        """Append one evaluation at the callback's step count, log and print it (:func:`record_evaluation`:
+        ``eval/mean_<key>``, and ``eval/mean_<key>_<name>`` for each extra score) and write the file to
+        ``log_path`` (None: not written)."""
+        extra_returns = extra_returns or {}
+        self.append(callback.num_timesteps, iteration, returns, lengths, extra_returns)
+        record_evaluation(callback, returns, f"{what} at {callback.num_timesteps} steps", key)
+        for name, values in extra_returns.items():
+            record_evaluation(callback, values, f"  with the {name} estimate", f"{key}_{name}")
+        if log_path is not None:
+            self.save(log_path)
+
     def save(self, folder: str) -> None:
         """Write ``folder/evaluations.npz`` with everything evaluated so far."""
         os.makedirs(folder, exist_ok=True)
@@ -195,12 +217,9 @@ class MetaTestCallback(IterationCallback):
             return True
         tasks = self.model.test_tasks if self.tasks is None else self.tasks
         returns, lengths, extra_returns = self.evaluate_estimates(tasks)
-        self.evaluations.append(self.num_timesteps, iteration, returns, lengths, extra_returns)
-        record_evaluation(self, returns, f"Meta-test at {self.num_timesteps} steps", "meta_return")
-        for name, values in extra_returns.items():
-            record_evaluation(self, values, f"  with the {name} estimate", f"meta_return_{name}")
-        if self.log_path is not None:
-            self.evaluations.save(self.log_path)
+        self.evaluations.record(
+            self, iteration, returns, lengths, "Meta-test", "meta_return", self.log_path, extra_returns
+        )
         return True
 
     def evaluate_estimates(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -267,9 +286,8 @@ class PeriodicEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_evaluation:
             returns, lengths = self.evaluate(self.model)
-            self.evaluations.append(self.num_timesteps, getattr(self.model, "_n_updates", 0), returns, lengths)
-            record_evaluation(self, returns, f"Test tasks at {self.num_timesteps} steps", self.label)
-            self.evaluations.save(self.log_path)
+            iteration = getattr(self.model, "_n_updates", 0)
+            self.evaluations.record(self, iteration, returns, lengths, "Test tasks", self.label, self.log_path)
             self.next_evaluation = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
         return True
 

@@ -15,6 +15,8 @@ import numbers
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from gymnasium import spaces
+
 Rule = Callable[[Any], str | None]  # None if the value is allowed, else what is allowed
 
 
@@ -181,6 +183,14 @@ def check_arguments(
         raise ValueError(f"{source + ': ' if source else ''}{'; '.join(problems)}.")
 
 
+def check_value(name: str, value: Any, rule: Rule, error: type[Exception] = ValueError, note: str = "") -> None:
+    """Raise ``error`` ("<name> must be <what the rule allows><note>, got <value>.") unless ``rule`` allows
+    ``value``: the one check of a single argument outside the argument tables."""
+    allowed = rule(value)
+    if allowed is not None:
+        raise error(f"{name} must be {allowed}{note}, got {value!r}.")
+
+
 PROBABILITY = number(minimum=0, maximum=1)
 SIZE = integer(1)
 COUNT = integer(0)
@@ -294,3 +304,33 @@ MAML_PPO_RULES: dict[str, Rule] = {
     "first_order": boolean,
     "baseline_reg_coeff": number(above=0),
 }
+
+
+# -- what a meta-learner is given: its policy and its env's spaces --------------------------------------
+
+
+def check_policy_choice(
+    policy: Any, aliases: Mapping[str, type], base: type, error: type[Exception] = TypeError
+) -> None:
+    """Raise unless ``policy`` is one of the ``aliases`` (ValueError naming the allowed ones) or a
+    subclass of ``base`` (``error``)."""
+    if isinstance(policy, str):
+        if policy not in aliases:
+            raise ValueError(f"Unknown policy {policy!r}; allowed: {', '.join(aliases)}.")
+    elif not (isinstance(policy, type) and issubclass(policy, base)):
+        raise error(f"policy must be a name in {list(aliases)} or a {base.__name__} subclass, got {policy!r}.")
+
+
+def check_box_spaces(
+    algorithm: str,
+    observation_space: Any,
+    action_space: Any,
+    error: type[Exception] = TypeError,
+    why: str = "",
+) -> None:
+    """Raise ``error`` unless both spaces are gymnasium ``Box`` spaces (continuous actions; ``why`` says
+    what needs a Box observation space)."""
+    if not isinstance(action_space, spaces.Box):
+        raise error(f"{algorithm} needs a continuous Box action space, got {action_space}.")
+    if not isinstance(observation_space, spaces.Box):
+        raise error(f"{algorithm} needs a Box observation space{why}, got {observation_space}.")

@@ -43,7 +43,14 @@ from torch.func import functional_call, grad, vmap
 from sb3_pearl.common.callbacks import MetaTestCallback, iteration_callbacks
 from sb3_pearl.common.evaluation import evaluate_on_tasks
 from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
-from sb3_pearl.common.validation import MAML_PPO_RULES, check_arguments
+from sb3_pearl.common.validation import (
+    MAML_PPO_RULES,
+    SIZE,
+    check_arguments,
+    check_box_spaces,
+    check_policy_choice,
+    check_value,
+)
 from sb3_pearl.maml_ppo.baselines import discounted_returns, fit_linear_baseline, generalized_advantages
 
 SelfMAMLPPO = TypeVar("SelfMAMLPPO", bound="MAMLPPO")
@@ -203,7 +210,7 @@ class MAMLPPO(BaseAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        self._check_policy(policy)
+        check_policy_choice(policy, self.policy_aliases, ActorCriticPolicy, error=ValueError)
         if n_outer_episodes is None:
             n_outer_episodes = n_inner_episodes
         arguments = dict(locals())
@@ -227,7 +234,9 @@ class MAMLPPO(BaseAlgorithm):
             seed=seed,
         )
         if self.env is not None:
-            self._check_spaces(self.observation_space, self.action_space)
+            check_box_spaces(
+                "MAMLPPO", self.observation_space, self.action_space, ValueError, " (the linear baseline's features)"
+            )
             check_task_protocol(self.env)
         self.meta_batch_size = int(meta_batch_size)
         self.n_inner_episodes = int(n_inner_episodes)
@@ -253,22 +262,6 @@ class MAMLPPO(BaseAlgorithm):
             self._setup_model()
 
     # -- construction -----------------------------------------------------------------------------------
-    def _check_policy(self, policy: str | type[BasePolicy]) -> None:
-        if isinstance(policy, str):
-            if policy not in self.policy_aliases:
-                raise ValueError(f"Unknown policy {policy!r}; allowed: {', '.join(self.policy_aliases)}.")
-        elif not (isinstance(policy, type) and issubclass(policy, ActorCriticPolicy)):
-            raise ValueError(f"policy must be 'MlpPolicy' or an ActorCriticPolicy subclass, got {policy!r}.")
-
-    @staticmethod
-    def _check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
-        if not isinstance(action_space, spaces.Box):
-            raise ValueError(f"MAMLPPO needs a continuous Box action space (diagonal Gaussian), got {action_space}.")
-        if not isinstance(observation_space, spaces.Box):
-            raise ValueError(
-                f"MAMLPPO needs a Box observation space (the linear baseline's features), got {observation_space}."
-            )
-
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
@@ -568,8 +561,7 @@ class MAMLPPO(BaseAlgorithm):
             random state), so that adaptation is reproducible.
         :return: theta', keyed by the policy's parameter names.
         """
-        if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
-            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}.")
+        check_value("n_steps", n_steps, SIZE)
         vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
         if vec_env.num_envs != 1:
             raise ValueError(f"adapt() explores one env, got a VecEnv of {vec_env.num_envs}.")
@@ -667,34 +659,15 @@ class MAMLEvalCallback(MetaTestCallback):
     :class:`~sb3_pearl.common.callbacks.MetaTestCallback` with MAML's adaptation (the inner step on the
     exploration steps) in place of PEARL's: the same ``evaluations.npz`` layout and logged keys.
 
-    :param eval_env: env with the task protocol used for evaluation (not the training env).
-    :param eval_freq: meta-iterations between evaluations; default 1.
-    :param n_explore_steps: steps with theta per task before the inner step; default 200.
-    :param n_eval_episodes: evaluation episodes per task with theta'; default 1.
-    :param tasks: tasks to evaluate (default None: the model's ``test_tasks``).
-    :param log_path: folder of ``evaluations.npz`` (default None: nothing written).
-    :param seed: seed of the evaluation (task ``i`` uses ``seed + i``), so evaluations are comparable; default 0.
-    :param verbose: 1 prints each evaluation; default 1.
+    Its arguments are :class:`~sb3_pearl.common.callbacks.MetaTestCallback`'s (``eval_freq`` counts
+    meta-iterations, ``n_explore_steps`` the steps with theta per task before the inner step, which needs
+    at least one).
     """
 
-    def __init__(
-        self,
-        eval_env: gym.Env | VecEnv,
-        eval_freq: int = 1,
-        n_explore_steps: int = 200,
-        n_eval_episodes: int = 1,
-        tasks: list[Any] | None = None,
-        log_path: str | None = None,
-        seed: int | None = 0,
-        verbose: int = 1,
-    ):
-        if eval_freq < 1:
-            raise ValueError(f"eval_freq must be >= 1 (meta-iterations), got {eval_freq}.")
-        if n_explore_steps < 1:
-            raise ValueError(f"n_explore_steps must be >= 1, got {n_explore_steps}.")
-        super().__init__(
-            eval_env, eval_freq, n_explore_steps, n_eval_episodes, tasks, log_path, seed=seed, verbose=verbose
-        )
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        if self.n_explore_steps < 1:
+            raise ValueError(f"n_explore_steps must be >= 1 (the inner step's data), got {self.n_explore_steps}.")
 
     def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
         return evaluate_maml(

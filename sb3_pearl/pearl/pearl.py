@@ -11,7 +11,6 @@ from typing import Any, ClassVar, TypeVar
 import gymnasium as gym
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
@@ -34,7 +33,7 @@ from sb3_pearl.common.safe_storage import (
     to_plain,
 )
 from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
-from sb3_pearl.common.validation import PEARL_RULES, check_arguments
+from sb3_pearl.common.validation import PEARL_RULES, check_arguments, check_box_spaces, check_policy_choice
 from sb3_pearl.pearl.buffers import MultiTaskReplayBuffer
 from sb3_pearl.pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
@@ -172,7 +171,7 @@ class PEARL(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        self._check_policy_name(policy)
+        check_policy_choice(policy, self.policy_aliases, ContextPolicy)
         arguments = dict(locals())
         check_arguments(
             {name: arguments[name] for name in PEARL_RULES if name in arguments}, PEARL_RULES, source="PEARL"
@@ -220,7 +219,7 @@ class PEARL(OffPolicyAlgorithm):
             sde_support=False,
         )
         if self.env is not None:
-            self._check_env_spaces(self.observation_space, self.action_space)
+            check_box_spaces("PEARL", self.observation_space, self.action_space)
             check_task_protocol(self.env)
         self.latent_dim = latent_dim
         self.meta_batch_size = meta_batch_size
@@ -256,22 +255,6 @@ class PEARL(OffPolicyAlgorithm):
             self._setup_model()
 
     # -- construction -----------------------------------------------------------------------------------
-    def _check_policy_name(self, policy: str | type[BasePolicy]) -> None:
-        if isinstance(policy, str):
-            if policy not in self.policy_aliases:
-                raise ValueError(f"Unknown policy {policy!r}; allowed: {', '.join(self.policy_aliases)}.")
-        elif not (isinstance(policy, type) and issubclass(policy, ContextPolicy)):
-            raise TypeError(
-                f"policy must be a name in {list(self.policy_aliases)} or a ContextPolicy subclass, got {policy!r}."
-            )
-
-    @staticmethod
-    def _check_env_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
-        if not isinstance(action_space, spaces.Box):
-            raise TypeError(f"PEARL needs a continuous Box action space, got {action_space}.")
-        if not isinstance(observation_space, spaces.Box):
-            raise TypeError(f"PEARL needs a Box observation space, got {observation_space}.")
-
     @property
     def steps_per_iteration(self) -> int:
         """Environment steps one iteration collects (over its ``n_tasks_per_iteration`` tasks)."""

@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_pearl.common.tasks import check_task_protocol
+from sb3_pearl.common.validation import SIZE, check_value
 
 EXPLORE = "explore"
 EVALUATE = "evaluate"
@@ -50,8 +51,7 @@ class RL2TrialWrapper(gym.Wrapper):
     ):
         super().__init__(env)
         check_task_protocol(env)
-        if int(n_explore_steps) != n_explore_steps or n_explore_steps < 1:
-            raise ValueError(f"n_explore_steps must be an integer >= 1, got {n_explore_steps!r}.")
+        check_value("n_explore_steps", n_explore_steps, SIZE)
         observation_space, action_space = env.observation_space, env.action_space
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"RL2 needs a 1-D Box observation space, got {observation_space}.")
