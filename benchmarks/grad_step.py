@@ -65,7 +65,7 @@ def build_pearl(env: gym.Env, steps_per_task: int, precision: str) -> PEARL:
         batch_size=BATCH,
         context_batch_size=CONTEXT,
         buffer_size=steps_per_task + 10,
-        policy_kwargs={"net_arch": NET_ARCH, "n_rbf": N_RBF},
+        policy_kwargs={"net_arch": NET_ARCH, "transform_units": N_RBF},
         device="cpu",
         precision=precision,
         seed=0,

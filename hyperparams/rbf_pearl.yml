@@ -110,7 +110,7 @@ SocialRL/SocialNavigation-v0:
   n_timesteps: 250000
   latent_dim: 5
   policy_kwargs:
-    n_rbf: 5
+    transform_units: 5
   n_initial_steps: 500
   n_prior_steps: 250
   n_extra_posterior_steps: 250

@@ -86,7 +86,7 @@ def resolve_entry(content: Mapping[str, Any], env_id: str, scale: str, source: s
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     """``-params`` items ``key:value`` (value read as YAML) into a mapping; ``a.b:value`` sets a nested key.
 
-    Example: ``kl_lambda:0.01 policy_kwargs.n_rbf:12 'policy_kwargs:{net_arch: [64, 64]}'``.
+    Example: ``kl_lambda:0.01 policy_kwargs.transform_units:12 'policy_kwargs:{net_arch: [64, 64]}'``.
     """
     overrides: dict[str, Any] = {}
     for item in items:

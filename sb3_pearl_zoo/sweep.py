@@ -2,7 +2,8 @@
 
     python sweep.py --algos rbf_pearl mlp_pearl sac200 --envs SocialRL/Racer-v0 --seeds 0 1 2 3 4
     python sweep.py --algos rbf_pearl --envs SocialRL/Racer-v0 --seeds 0 1 --address ray://head:10001
-    python sweep.py --algos rbf_pearl --envs SocialRL/Racer-v0 --seeds 0 1 2 --grid "policy_kwargs.n_rbf:[3, 5, 9]"
+    python sweep.py --algos rbf_pearl --envs SocialRL/Racer-v0 --seeds 0 1 2 \
+        --grid "policy_kwargs.transform_units:[3, 5, 9]"
 
 Without ``--address`` Ray starts local worker processes on this machine (``--num-cpus`` of them in
 total, ``--cpus-per-run`` each); with ``--address`` the same command submits to a running Ray cluster,

@@ -42,7 +42,7 @@ PEARL_CODE_DEFAULTS = {
 }
 # What distinguishes the four PEARL variants; everything else must be identical.
 VARIANT_KEYS = {"policy"}
-VARIANT_POLICY_KWARGS = {"latent_transform", "rbf_trainable", "rbf_range", "n_rbf"}
+VARIANT_POLICY_KWARGS = {"latent_transform", "rbf_trainable", "rbf_range", "transform_units"}
 
 
 def test_layers_replace_in_order_and_merge_mappings():
@@ -103,8 +103,10 @@ def test_pearl_variants_differ_only_in_their_latent_transform(scale):
             assert _comparable(config) == _comparable(reference), (algo, env_id)
             assert (config.n_timesteps, config.eval_freq) == (reference.n_timesteps, reference.eval_freq)
         # The parameter-matched PEARL lifts z to as many features as the RBF layer: the same k.
-        n_rbf = reference.hyperparams["policy_kwargs"].get("n_rbf", 9)
-        assert resolve_config("pearl", env_id, scale=scale).hyperparams["policy_kwargs"].get("n_rbf", 9) == n_rbf
+        units = reference.hyperparams["policy_kwargs"].get("transform_units", 9)
+        mlp_kwargs = resolve_config("mlp_pearl", env_id, scale=scale).hyperparams["policy_kwargs"]
+        assert mlp_kwargs.get("transform_units", 9) == units
+        assert "n_rbf" not in mlp_kwargs  # the files use the current name
 
 
 def test_variant_policies():
@@ -123,7 +125,8 @@ def test_paper_scale_matches_the_paper(env_id):
     hyperparams = config.hyperparams
     assert config.n_timesteps == n_timesteps
     assert hyperparams["latent_dim"] == latent_dim
-    assert hyperparams["policy_kwargs"].get("n_rbf", 9) == n_rbf
+    assert hyperparams["policy_kwargs"].get("transform_units", 9) == n_rbf
+    assert "n_rbf" not in hyperparams["policy_kwargs"]
     assert (hyperparams["n_train_tasks"], hyperparams["n_test_tasks"]) == (100, 20)
     assert hyperparams["policy_kwargs"]["net_arch"] == [300, 300, 300]
     assert hyperparams["policy_kwargs"]["encoder_net_arch"] == [200, 200, 200]

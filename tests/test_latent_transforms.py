@@ -29,7 +29,7 @@ def test_rbf_centres_spread_evenly_over_range():
 
 @pytest.mark.parametrize(("name", "out_dim"), [("identity", 3), ("mlp", 27), ("rbf", 27)])
 def test_transform_output_shapes(name, out_dim):
-    transform = make_latent_transform(name, latent_dim=3, n_rbf=9)
+    transform = make_latent_transform(name, latent_dim=3, units=9)
     assert transform.out_dim == out_dim
     assert transform(th.randn(4, 1, 3)).shape == (4, 1, out_dim)
     assert transform(th.randn(3)).shape == (out_dim,)
@@ -65,7 +65,7 @@ def test_every_network_gets_its_own_identically_initialised_transform(point_env,
 def test_bad_transform_arguments():
     with pytest.raises(ValueError, match="allowed: identity, mlp, rbf"):
         make_latent_transform("gaussian", 2)
-    with pytest.raises(ValueError, match="n_rbf must be >= 1"):
-        make_latent_transform("rbf", 2, n_rbf=0)
+    with pytest.raises(ValueError, match="units must be >= 1"):
+        make_latent_transform("rbf", 2, units=0)
     with pytest.raises(ValueError, match="low < high"):
         make_latent_transform("rbf", 2, rbf_range=(1.0, -1.0))

@@ -136,9 +136,22 @@ def test_sizes_below_one_are_errors(point_env, name):
         PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(**{name: 0}))
 
 
-def test_n_rbf_below_one_is_an_error(point_env):
+def test_transform_units_below_one_is_an_error_under_either_name(point_env):
+    with pytest.raises(ValueError, match="transform_units must be an integer >= 1, got 0"):
+        PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"transform_units": 0}))
     with pytest.raises(ValueError, match="n_rbf must be an integer >= 1, got 0"):
         PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"n_rbf": 0}))
+
+
+def test_n_rbf_is_the_old_name_of_transform_units(point_env):
+    """Runs and saved models that set ``n_rbf`` build the same policy; both names at once must agree."""
+    old = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"n_rbf": 4}))
+    new = PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"transform_units": 4}))
+    assert old.policy.transform_units == new.policy.transform_units == 4
+    assert old.policy.actor.transform.centres.shape == new.policy.actor.transform.centres.shape == (2, 4)
+    assert old.policy._get_constructor_parameters()["transform_units"] == 4
+    with pytest.raises(ValueError, match="transform_units=3 and its old name n_rbf=4 disagree"):
+        PEARL("RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"n_rbf": 4, "transform_units": 3}))
 
 
 def test_unknown_policy_is_an_error(point_env):

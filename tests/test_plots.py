@@ -429,7 +429,7 @@ def test_ablation_cli_prints_each_seeds_point_and_the_references(tmp_path, capsy
     plots.main(["ablation", str(tmp_path), "--env", RACER, "--references", "pearl", "-o", str(output)])
     assert output.is_file()
     assert capsys.readouterr().out.splitlines() == [
-        "| RBF-PEARL: policy_kwargs.n_rbf | runs | score per seed | mean ± std |",
+        "| RBF-PEARL: policy_kwargs.transform_units | runs | score per seed | mean ± std |",
         "|---|---|---|---|",
         "| 3 | 2 | 1: 1.00, 2: 3.00 | 2.0 ± 1.0 |",
         "| 9 | 1 | 3: 5.00 | 5.0 ± 0.0 |",

@@ -243,7 +243,8 @@ CONTEXT_POLICY_RULES: dict[str, Rule] = {
     "net_arch": optional(integer_list()),
     "encoder_net_arch": optional(integer_list()),
     "latent_transform": one_of("identity", "rbf", "mlp"),
-    "n_rbf": SIZE,
+    "transform_units": SIZE,
+    "n_rbf": SIZE,  # the old name of transform_units
     "rbf_trainable": boolean,
     "rbf_range": interval,
     "n_critics": SIZE,

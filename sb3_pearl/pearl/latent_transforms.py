@@ -17,7 +17,8 @@ import torch as th
 from torch import nn
 
 LATENT_TRANSFORMS = ("identity", "mlp", "rbf")
-DEFAULT_N_RBF = 9
+DEFAULT_TRANSFORM_UNITS = 9  # k, the paper's RBF units per latent dimension
+DEFAULT_N_RBF = DEFAULT_TRANSFORM_UNITS  # the old name
 DEFAULT_RBF_RANGE = (-3.0, 3.0)
 
 
@@ -99,17 +100,18 @@ class RBFTransform(nn.Module):
 def make_latent_transform(
     name: str,
     latent_dim: int,
-    n_rbf: int = DEFAULT_N_RBF,
+    units: int = DEFAULT_TRANSFORM_UNITS,
     rbf_range: tuple[float, float] = DEFAULT_RBF_RANGE,
     rbf_trainable: bool = True,
 ) -> nn.Module:
-    """Build the transform called ``name`` (one of :data:`LATENT_TRANSFORMS`)."""
-    if n_rbf < 1:
-        raise ValueError(f"n_rbf must be >= 1, got {n_rbf}.")
+    """Build the transform called ``name`` (one of :data:`LATENT_TRANSFORMS`) with ``units`` outputs per
+    latent dimension (the RBF units k, or the MLP's k d outputs; the identity has one)."""
+    if units < 1:
+        raise ValueError(f"units must be >= 1, got {units}.")
     if name == "identity":
         return IdentityTransform(latent_dim)
     if name == "mlp":
-        return MLPTransform(latent_dim, n_rbf)
+        return MLPTransform(latent_dim, units)
     if name == "rbf":
-        return RBFTransform(latent_dim, n_rbf, rbf_range, rbf_trainable)
+        return RBFTransform(latent_dim, units, rbf_range, rbf_trainable)
     raise ValueError(f"Unknown latent_transform {name!r}; allowed: {', '.join(LATENT_TRANSFORMS)}.")

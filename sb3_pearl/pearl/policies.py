@@ -23,7 +23,7 @@ from torch.nn import functional as F
 
 from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, PEARL_RULES, check_arguments
 from sb3_pearl.pearl.encoder import DEFAULT_ENCODER_NET_ARCH, ContextEncoder, RewardDecoder
-from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF, DEFAULT_RBF_RANGE, make_latent_transform
+from sb3_pearl.pearl.latent_transforms import DEFAULT_RBF_RANGE, DEFAULT_TRANSFORM_UNITS, make_latent_transform
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 DEFAULT_NET_ARCH = (300, 300, 300)
@@ -162,6 +162,17 @@ class ContextCritic(nn.Module):
         )
 
 
+def transform_units_of(transform_units: int, n_rbf: int | None) -> int:
+    """``transform_units``, or its old name ``n_rbf`` where that is given (a ValueError if both are, and differ)."""
+    if n_rbf is None:
+        return transform_units
+    if transform_units not in (DEFAULT_TRANSFORM_UNITS, n_rbf):
+        raise ValueError(
+            f"policy_kwargs: transform_units={transform_units!r} and its old name n_rbf={n_rbf!r} disagree; give one."
+        )
+    return n_rbf
+
+
 class ContextPolicy(BasePolicy):
     """PEARL's policy: context encoder, task-conditioned actor, twin critics and their targets.
 
@@ -179,7 +190,8 @@ class ContextPolicy(BasePolicy):
     :param activation_fn: hidden activation of all networks.
     :param latent_transform: ``"identity"`` (vanilla PEARL), ``"mlp"`` (parameter-matched PEARL) or
         ``"rbf"`` (RBF-PEARL).
-    :param n_rbf: units k per latent dimension of the ``rbf`` and ``mlp`` transforms (default 9).
+    :param transform_units: outputs k per latent dimension of the ``rbf`` transform (its Gaussian units) and
+        of the ``mlp`` transform (Linear(d, k d)); default 9.
     :param rbf_trainable: train the RBF centres and scales (False: RBF-PEARL-fp).
     :param rbf_range: interval of the initial RBF centres.
     :param n_critics: number of Q networks (clipped double Q with 2).
@@ -189,6 +201,7 @@ class ContextPolicy(BasePolicy):
     :param reward_decoder_net_arch: hidden layers of the auxiliary reward decoder (``reward_decoder``,
         trained by the encoder's optimizer), or None for none; PEARL sets it when its
         ``reward_decoder_coef`` is above 0.
+    :param n_rbf: the old name of ``transform_units`` (runs and saved models use it), or None.
     """
 
     def __init__(
@@ -202,13 +215,14 @@ class ContextPolicy(BasePolicy):
         encoder_net_arch: list[int] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         latent_transform: str = "identity",
-        n_rbf: int = DEFAULT_N_RBF,
+        transform_units: int = DEFAULT_TRANSFORM_UNITS,
         rbf_trainable: bool = True,
         rbf_range: tuple[float, float] = DEFAULT_RBF_RANGE,
         n_critics: int = 2,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         reward_decoder_net_arch: list[int] | None = None,
+        n_rbf: int | None = None,
     ):
         super().__init__(
             observation_space,
@@ -223,7 +237,8 @@ class ContextPolicy(BasePolicy):
                 "net_arch": net_arch,
                 "encoder_net_arch": encoder_net_arch,
                 "latent_transform": latent_transform,
-                "n_rbf": n_rbf,
+                "transform_units": transform_units,
+                **({} if n_rbf is None else {"n_rbf": n_rbf}),
                 "rbf_trainable": rbf_trainable,
                 "rbf_range": rbf_range,
                 "n_critics": n_critics,
@@ -232,6 +247,7 @@ class ContextPolicy(BasePolicy):
             {**CONTEXT_POLICY_RULES, "latent_dim": PEARL_RULES["latent_dim"]},
             source="policy_kwargs",
         )
+        transform_units = transform_units_of(transform_units, n_rbf)
         self.latent_dim = latent_dim
         self.context_dim = context_dim
         self.net_arch = list(DEFAULT_NET_ARCH if net_arch is None else net_arch)
@@ -240,7 +256,7 @@ class ContextPolicy(BasePolicy):
         self.encoder_net_arch = list(DEFAULT_ENCODER_NET_ARCH if encoder_net_arch is None else encoder_net_arch)
         self.activation_fn = activation_fn
         self.latent_transform = latent_transform
-        self.n_rbf = n_rbf
+        self.transform_units = transform_units
         self.rbf_trainable = rbf_trainable
         self.rbf_range = tuple(rbf_range)
         self.n_critics = n_critics
@@ -253,7 +269,7 @@ class ContextPolicy(BasePolicy):
     def _build(self, lr_schedule: Schedule) -> None:
         # One prototype, copied into every network, so that all transforms start identical.
         prototype = make_latent_transform(
-            self.latent_transform, self.latent_dim, self.n_rbf, self.rbf_range, self.rbf_trainable
+            self.latent_transform, self.latent_dim, self.transform_units, self.rbf_range, self.rbf_trainable
         )
         # A context transition is (s, a, r[, s']): the reward follows the observation and the action.
         self.encoder = ContextEncoder(
@@ -298,7 +314,7 @@ class ContextPolicy(BasePolicy):
             encoder_net_arch=self.encoder_net_arch,
             activation_fn=self.activation_fn,
             latent_transform=self.latent_transform,
-            n_rbf=self.n_rbf,
+            transform_units=self.transform_units,
             rbf_trainable=self.rbf_trainable,
             rbf_range=self.rbf_range,
             n_critics=self.n_critics,

@@ -1,8 +1,9 @@
 """A hyperparameter ablation: final meta-test return against the value of one hyperparameter.
 
 The paper's RBF ablation (return against the number of RBF units k) is
-``ablation LOGDIR [LOGDIR ...] --env ENV --key policy_kwargs.n_rbf`` over runs made with ``sweep.py --grid
-"policy_kwargs.n_rbf:[3, 5, 12, 15]"`` and the main grid's runs, which have the default k = 9. Runs are
+``ablation LOGDIR [LOGDIR ...] --env ENV --key policy_kwargs.transform_units`` over runs made with
+``sweep.py --grid "policy_kwargs.transform_units:[3, 5, 12, 15]"`` (runs made before the rename set its old
+name, ``n_rbf``, which counts the same) and the main grid's runs, which have the default k = 9. Runs are
 grouped by the key's value in their ``config.yml`` (a run that does not set it has the policy's default
 where one is known, e.g. k = 9); each point is the mean over seeds of the final return, with the seeds'
 standard deviation as error bar.
@@ -26,7 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from matplotlib.figure import Figure
 
-from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
+from sb3_pearl.pearl.latent_transforms import DEFAULT_TRANSFORM_UNITS
 from sb3_pearl_zoo.plots.runs import (
     Evaluations,
     PlotError,
@@ -40,9 +41,13 @@ from sb3_pearl_zoo.plots.table import final_scores
 from sb3_pearl_zoo.registry import canonical_name
 
 # Values that a config leaves unset because the class default applies.
-KNOWN_DEFAULTS: Mapping[str, Any] = {"policy_kwargs.n_rbf": DEFAULT_N_RBF}
+KNOWN_DEFAULTS: Mapping[str, Any] = {"policy_kwargs.transform_units": DEFAULT_TRANSFORM_UNITS}
+# Old names of hyperparameters, read as the new ones (runs made before the rename set policy_kwargs.n_rbf).
+KEY_ALIASES: Mapping[str, str] = {"policy_kwargs.n_rbf": "policy_kwargs.transform_units"}
 # Axis labels of hyperparameters that have a name in the paper; other keys are shown as they are.
-KEY_LABELS: Mapping[str, str] = {"policy_kwargs.n_rbf": "RBF units per latent dimension k (policy_kwargs.n_rbf)"}
+KEY_LABELS: Mapping[str, str] = {
+    "policy_kwargs.transform_units": "RBF units per latent dimension k (policy_kwargs.transform_units)"
+}
 DEFAULT_REFERENCES = ("mlp_pearl", "blind_sac", "oracle_sac")
 MISSING = object()
 
@@ -62,6 +67,18 @@ def dotted_value(hyperparams: Mapping[str, Any], key: str) -> Any:
             return MISSING
         value = value[part]
     return value
+
+
+def canonical_key(key: str) -> str:
+    """The hyperparameter's current name (``policy_kwargs.n_rbf`` is ``policy_kwargs.transform_units``)."""
+    return KEY_ALIASES.get(key, key)
+
+
+def hyperparameter_value(hyperparams: Mapping[str, Any], key: str) -> Any:
+    """A run's value of ``key`` under its current name or any old one (``MISSING`` if it sets neither)."""
+    names = [canonical_key(key), *(old for old, new in KEY_ALIASES.items() if new == canonical_key(key))]
+    values = [dotted_value(hyperparams, name) for name in names]
+    return next((value for value in values if value is not MISSING), MISSING)
 
 
 def as_folders(logdirs: str | Path | Sequence[str | Path]) -> list[str | Path]:
@@ -85,9 +102,9 @@ def ablation_points(
     points: dict[Any, list[RunScore]] = {}
     for run in runs:
         config = load_config(run.path)
-        value = dotted_value(config.get("hyperparams") or {}, key)
+        value = hyperparameter_value(config.get("hyperparams") or {}, key)
         if value is MISSING:
-            value = KNOWN_DEFAULTS.get(key, MISSING)
+            value = KNOWN_DEFAULTS.get(canonical_key(key), MISSING)
         if value is MISSING:
             raise PlotError(f"{run.path / 'config.yml'} does not set {key!r} and its default is not known here.")
         points.setdefault(value, []).append(run_score(run, config, last))
@@ -142,7 +159,7 @@ def ablation_table(
 ) -> str:
     """The figure's points in Markdown: one row per value of ``key`` (then per reference) with each seed's
     score and the mean ± std over seeds."""
-    rows = [f"| {algo_name(algo)}: {key} | runs | score per seed | mean ± std |", "|---|---|---|---|"]
+    rows = [f"| {algo_name(algo)}: {canonical_key(key)} | runs | score per seed | mean ± std |", "|---|---|---|---|"]
 
     def row(label: str, scores: Sequence[RunScore]) -> str:
         ordered = sorted(scores, key=lambda run: (run.seed is None, run.seed or 0))
@@ -183,7 +200,9 @@ def draw_ablation(
     if positions is not values:
         axis.set_xticks(positions, [str(value) for value in values])
     score = "final meta-test return" if last == 1 else f"meta-test return, mean of the last {last}"
-    axis.set(xlabel=KEY_LABELS.get(key, key), ylabel=score, title=f"{env_name(env_id)}: {algo_name(algo)}")
+    axis.set(
+        xlabel=KEY_LABELS.get(canonical_key(key), key), ylabel=score, title=f"{env_name(env_id)}: {algo_name(algo)}"
+    )
     axis.legend(fontsize="small")
     return figure
 

@@ -95,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ablation.add_argument("logdirs", nargs="+", metavar="LOGDIR", help="log folders of the runs (e.g. grid and main)")
     ablation.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
-    ablation.add_argument("--key", default="policy_kwargs.n_rbf", help="dotted hyperparameter (default: k)")
+    ablation.add_argument("--key", default="policy_kwargs.transform_units", help="dotted hyperparameter (default: k)")
     ablation.add_argument("--algo", default="rbf_pearl", help="algorithm folder (default rbf_pearl)")
     ablation.add_argument(
         "--last", type=int, default=1, help="score each run by its mean over its last N meta-tests (default 1)"
