@@ -306,7 +306,7 @@ def test_discrete_actions_are_rejected():
 def test_bad_adapt_arguments(model, point_env):
     with pytest.raises(ValueError, match="n_steps must be an integer >= 1, got 0"):
         model.adapt(point_env, n_steps=0)
-    with pytest.raises(ValueError, match="differ from the model's"):
+    with pytest.raises(ValueError, match="spaces do not match"):
         model.adapt(gym.make("MountainCarContinuous-v0"), n_steps=5)
 
 

@@ -6,7 +6,9 @@ from sb3_pearl.maml_ppo.baselines import (
     generalized_advantages,
     linear_baseline_features,
 )
-from sb3_pearl.maml_ppo.maml_ppo import MAMLPPO, EpisodeBatch, MAMLEvalCallback, evaluate_maml
+from sb3_pearl.maml_ppo.episodes import EpisodeBatch
+from sb3_pearl.maml_ppo.evaluation import MAMLEvalCallback, evaluate_maml
+from sb3_pearl.maml_ppo.maml_ppo import MAMLPPO
 
 __all__ = [
     "MAMLPPO",

@@ -13,8 +13,9 @@ One meta-iteration, for a meta-batch of training tasks i:
    pre-update data in every epoch, so the outer gradient flows through the inner step (second order, or
    first order with ``first_order=True``).
 
-Meta-test (:meth:`MAMLPPO.adapt`, :func:`evaluate_maml`): the inner step on ``n_steps`` steps of the new
-task, then act with theta'.
+Meta-test (:meth:`MAMLPPO.adapt`; :func:`sb3_pearl.maml_ppo.evaluation.evaluate_maml` on a task set): the
+inner step on ``n_steps`` steps of the new task, then act with theta'. The episode batch is in
+:mod:`sb3_pearl.maml_ppo.episodes`.
 """
 
 from __future__ import annotations
@@ -22,8 +23,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -36,12 +35,12 @@ from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 from torch.func import functional_call, grad, vmap
 
-from sb3_pearl.common.callbacks import MetaTestCallback, iteration_callbacks
-from sb3_pearl.common.evaluation import evaluate_on_tasks
+from sb3_pearl.common.callbacks import iteration_callbacks
 from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
 from sb3_pearl.common.validation import (
     MAML_PPO_RULES,
@@ -52,6 +51,7 @@ from sb3_pearl.common.validation import (
     check_value,
 )
 from sb3_pearl.maml_ppo.baselines import discounted_returns, fit_linear_baseline, generalized_advantages
+from sb3_pearl.maml_ppo.episodes import EpisodeBatch, stack_episodes
 
 SelfMAMLPPO = TypeVar("SelfMAMLPPO", bound="MAMLPPO")
 
@@ -78,57 +78,6 @@ class _ParameterSwap(nn.Module):
 
     def forward(self, function: Any, *args: Any) -> Any:
         return function(*args)
-
-
-@dataclass
-class EpisodeBatch:
-    """Episodes of several tasks, padded to ``[tasks, episodes, steps, ...]``.
-
-    ``mask`` is 1 on the steps taken; padding steps (after an episode's end, or whole padding episodes) are 0.
-    ``log_probs`` are the log-probabilities of the actions under the policy that collected them.
-    """
-
-    observations: th.Tensor
-    actions: th.Tensor
-    rewards: th.Tensor
-    log_probs: th.Tensor
-    mask: th.Tensor
-
-    def flat(self, tensor: th.Tensor) -> th.Tensor:
-        """``tensor`` with its episode and step axes merged: ``[tasks, episodes * steps, ...]``."""
-        return tensor.flatten(1, 2)
-
-    def episode_returns(self) -> th.Tensor:
-        """The undiscounted return of every real episode, all tasks together."""
-        returns = (self.rewards * self.mask).sum(dim=-1)
-        return returns[self.mask[..., 0] > 0]
-
-    def episode_lengths(self) -> th.Tensor:
-        """The length of every real episode, all tasks together."""
-        lengths = self.mask.sum(dim=-1)
-        return lengths[lengths > 0]
-
-
-def stack_episodes(tasks: Sequence[Sequence[dict[str, np.ndarray]]], device: th.device) -> EpisodeBatch:
-    """Pad per-task lists of episodes (dicts of ``observations``, ``actions``, ``rewards``, ``log_probs``)."""
-    n_episodes = max(len(episodes) for episodes in tasks)
-    n_steps = max(len(episode["rewards"]) for episodes in tasks for episode in episodes)
-    first = tasks[0][0]
-    shape = (len(tasks), n_episodes, n_steps)
-    arrays = {
-        "observations": np.zeros(shape + first["observations"].shape[1:], dtype=np.float32),
-        "actions": np.zeros(shape + first["actions"].shape[1:], dtype=np.float32),
-        "rewards": np.zeros(shape, dtype=np.float32),
-        "log_probs": np.zeros(shape, dtype=np.float32),
-        "mask": np.zeros(shape, dtype=np.float32),
-    }
-    for task, episodes in enumerate(tasks):
-        for index, episode in enumerate(episodes):
-            length = len(episode["rewards"])
-            for key in ("observations", "actions", "rewards", "log_probs"):
-                arrays[key][task, index, :length] = episode[key]
-            arrays["mask"][task, index, :length] = 1.0
-    return EpisodeBatch(**{key: th.as_tensor(value, device=device) for key, value in arrays.items()})
 
 
 def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
@@ -565,7 +514,7 @@ class MAMLPPO(BaseAlgorithm):
         vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
         if vec_env.num_envs != 1:
             raise ValueError(f"adapt() explores one env, got a VecEnv of {vec_env.num_envs}.")
-        self._check_same_spaces(vec_env)
+        check_for_correct_spaces(vec_env, self.observation_space, self.action_space)
         self.policy.set_training_mode(False)
         theta = {name: parameter.detach() for name, parameter in self._meta_parameters().items()}
         devices = [self.device] if self.device.type == "cuda" else []
@@ -607,13 +556,6 @@ class MAMLPPO(BaseAlgorithm):
             (self.policy.predict, observation, state, episode_start, deterministic),
         )
 
-    def _check_same_spaces(self, env: VecEnv) -> None:
-        if env.observation_space != self.observation_space or env.action_space != self.action_space:
-            raise ValueError(
-                f"The env's spaces ({env.observation_space}, {env.action_space}) differ from the model's "
-                f"({self.observation_space}, {self.action_space})."
-            )
-
     # -- saving -----------------------------------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
         # theta' is transient: a saved model holds theta; the swap module holds the policy.
@@ -621,60 +563,3 @@ class MAMLPPO(BaseAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
-
-
-def evaluate_maml(
-    model: MAMLPPO,
-    env: gym.Env | VecEnv,
-    tasks: Sequence[Any],
-    n_explore_steps: int = 200,
-    seed: int | None = None,
-    n_eval_episodes: int = 1,
-    deterministic: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Meta-test ``model`` on each task: :meth:`MAMLPPO.adapt` from ``n_explore_steps`` steps, then evaluate.
-
-    The model's adaptation state is restored afterwards (during training: theta), so evaluation leaves no
-    trace; with a ``seed`` it does not touch the global random state either.
-
-    :param model: a MAML-PPO model.
-    :param env: one env (or a VecEnv of one) with the task protocol and the model's spaces.
-    :param tasks: the tasks to evaluate, e.g. ``model.test_tasks``.
-    :param n_explore_steps: steps with theta before the inner step.
-    :param seed: if given, task ``i`` is explored and evaluated with seed ``seed + i``.
-    :param n_eval_episodes: episodes per task with theta'.
-    :param deterministic: act with the Gaussian's mean in the evaluation episodes.
-    :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
-    """
-    saved = model._adapted_parameters
-    try:
-        return evaluate_on_tasks(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed)
-    finally:
-        model._adapted_parameters = saved
-
-
-class MAMLEvalCallback(MetaTestCallback):
-    """Run :func:`evaluate_maml` every ``eval_freq`` meta-iterations and record the results.
-
-    :class:`~sb3_pearl.common.callbacks.MetaTestCallback` with MAML's adaptation (the inner step on the
-    exploration steps) in place of PEARL's: the same ``evaluations.npz`` layout and logged keys.
-
-    Its arguments are :class:`~sb3_pearl.common.callbacks.MetaTestCallback`'s (``eval_freq`` counts
-    meta-iterations, ``n_explore_steps`` the steps with theta per task before the inner step, which needs
-    at least one).
-    """
-
-    def __init__(self, *args: Any, **kwargs: Any):
-        super().__init__(*args, **kwargs)
-        if self.n_explore_steps < 1:
-            raise ValueError(f"n_explore_steps must be >= 1 (the inner step's data), got {self.n_explore_steps}.")
-
-    def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
-        return evaluate_maml(
-            self.model,
-            self.eval_env,
-            tasks,
-            n_explore_steps=self.n_explore_steps,
-            seed=self.seed,
-            n_eval_episodes=self.n_eval_episodes,
-        )

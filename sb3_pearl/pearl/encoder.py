@@ -61,13 +61,8 @@ class ContextEncoder(nn.Module):
         super().__init__()
         if latent_dim < 1:
             raise ValueError(f"latent_dim must be >= 1, got {latent_dim}.")
-        layers: list[nn.Module] = []
-        in_features = context_dim
-        for width in net_arch:
-            layers += [nn.Linear(in_features, width), activation_fn()]
-            in_features = width
-        layers.append(nn.Linear(in_features, 2 * latent_dim))
-        self.net = nn.Sequential(*layers)
+        # Linear, activation, ..., Linear to the factor's mean and (pre-softplus) variance.
+        self.net = nn.Sequential(*create_mlp(context_dim, 2 * latent_dim, list(net_arch), activation_fn))
         self.context_dim = context_dim
         self.latent_dim = latent_dim
         self.reward_index = reward_index

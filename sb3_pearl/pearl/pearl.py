@@ -16,7 +16,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.utils import check_for_correct_spaces, polyak_update
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.nn import functional as F
 
@@ -732,7 +732,7 @@ class PEARL(OffPolicyAlgorithm):
             raise ValueError(f"Unknown posterior {unknown or estimates!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
-        self._check_same_spaces(env)
+        check_for_correct_spaces(env, self.observation_space, self.action_space)
         self.policy.set_training_mode(False)
         found: dict[str, th.Tensor] = {}
         with th.no_grad():
@@ -825,13 +825,6 @@ class PEARL(OffPolicyAlgorithm):
             action_dim = int(np.prod(self.action_space.shape))
             noise = th.stack([th.randn(action_dim, generator=generator) for generator in generators]).to(self.device)
         return self.actor.action_log_prob(obs, z, deterministic=deterministic, noise=noise)[0]
-
-    def _check_same_spaces(self, env: VecEnv) -> None:
-        if env.observation_space != self.observation_space or env.action_space != self.action_space:
-            raise ValueError(
-                f"The env's spaces ({env.observation_space}, {env.action_space}) differ from the model's "
-                f"({self.observation_space}, {self.action_space})."
-            )
 
     def load_encoder(self, source: PEARL | str | pathlib.Path) -> None:
         """Copy the context encoder of another PEARL model (or of the model saved at ``source``) into this one.
