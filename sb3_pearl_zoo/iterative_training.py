@@ -17,7 +17,7 @@ from sb3_pearl.pearl import PEARL
 from sb3_pearl.pearl.callbacks import MetaEvalCallback
 from sb3_pearl_zoo.checkpoints import CHECKPOINT_DIR, ResumableCheckpointCallback
 from sb3_pearl_zoo.config_file import record_resolved
-from sb3_pearl_zoo.run_training import train_in_run_folder
+from sb3_pearl_zoo.run_training import learn_in_run_folder
 from sb3_pearl_zoo.training_job import TrainingJob
 
 Model = TypeVar("Model", PEARL, MAMLPPO)
@@ -75,8 +75,8 @@ def train_iterations(
     load_model: Callable[[pathlib.Path], Model],
     evaluation: MetaTestCallback,
 ) -> Model:
-    """:func:`train_in_run_folder` with checkpoints every ``save_freq`` iterations."""
-    return train_in_run_folder(  # type: ignore[return-value]
+    """:func:`learn_in_run_folder` with checkpoints every ``save_freq`` iterations."""
+    return learn_in_run_folder(  # type: ignore[return-value]
         job.run_dir,
         make_model=make_model,
         load_model=load_model,

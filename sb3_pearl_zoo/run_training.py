@@ -1,6 +1,6 @@
-"""Training an algorithm in a run folder: from scratch or from its checkpoint, with evaluations and checkpoints.
+"""The learning loop of a run folder: ``model.learn`` from scratch or from a checkpoint, with evaluations.
 
-Every algorithm of ``train.py`` but the per-task SAC baselines goes through :func:`train_in_run_folder`:
+Every algorithm of ``train.py`` but the per-task SAC baselines goes through :func:`learn_in_run_folder`:
 a fresh start removes what an earlier attempt left (``progress.csv``, ``evaluations.npz``); a resume
 loads the checkpoint's model (and replay buffer), hands its random states to the checkpoint callback,
 puts back the checkpoint's copies of ``evaluations.npz`` and ``progress.csv`` (or, for older
@@ -44,7 +44,7 @@ class RunFileError(RuntimeError):
     """A run folder's file is damaged in a way a resume cannot repair (the message names the file)."""
 
 
-def train_in_run_folder(
+def learn_in_run_folder(
     run_dir: pathlib.Path,
     make_model: Callable[[], BaseAlgorithm],
     load_model: Callable[[pathlib.Path], BaseAlgorithm],
@@ -56,7 +56,7 @@ def train_in_run_folder(
     verbose: int = 1,
     callbacks: list[BaseCallback] | None = None,
 ) -> BaseAlgorithm:
-    """Train the run in ``run_dir`` up to ``n_timesteps`` steps; returns the trained model.
+    """``model.learn`` the run in ``run_dir`` up to ``n_timesteps`` steps; returns the trained model.
 
     :param make_model: builds the model of a fresh start.
     :param load_model: loads a checkpoint's ``model.zip`` (with the training env).

@@ -14,7 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_pearl.common.safe_storage import restore_from_zip
 from sb3_pearl_zoo.checkpoints import CHECKPOINT_DIR, StepCheckpointCallback
 from sb3_pearl_zoo.run_config import EVAL_SEED, RunConfig
-from sb3_pearl_zoo.run_training import train_in_run_folder
+from sb3_pearl_zoo.run_training import learn_in_run_folder
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,7 +58,7 @@ def train_sb3_model(
     """Train an SB3 algorithm in ``job.run_dir``, checkpointing every ``save_freq`` environment steps at a
     safe point (``checkpoint_at``); a resume rebuilds the model with ``build`` and takes only the zip's
     JSON counters and tensors (:func:`sb3_pearl.common.safe_storage.restore_from_zip`)."""
-    return train_in_run_folder(
+    return learn_in_run_folder(
         job.run_dir,
         make_model=build,
         load_model=lambda path: restore_from_zip(build(), path),
