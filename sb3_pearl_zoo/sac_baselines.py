@@ -31,7 +31,7 @@ from sb3_pearl.common.atomic_files import save_model, savez_atomically
 from sb3_pearl.common.callbacks import EvaluationLog
 from sb3_pearl.common.evaluation import evaluate_on_tasks
 from sb3_pearl.common.guards import NonFiniteGuardCallback
-from sb3_pearl.common.tasks import check_task_protocol, sample_test_tasks
+from sb3_pearl.common.tasks import check_task_protocol, held_out_task_set
 from sb3_pearl.common.validation import check_value, integer
 from sb3_pearl_zoo.run_logger import make_run_logger
 from sb3_pearl_zoo.run_training import npz_is_complete
@@ -56,7 +56,7 @@ def meta_test_tasks(make_env: Callable[[], gym.Env], task_set: dict[str, Any]) -
     env = make_env()
     try:
         check_task_protocol(env)
-        tasks = sample_test_tasks(env, settings["n_test_tasks"], settings["task_seed"])
+        tasks = held_out_task_set(env, settings["n_test_tasks"], settings["task_seed"])
     finally:
         env.close()
     first = settings["first_test_tasks"]

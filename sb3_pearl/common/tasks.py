@@ -6,6 +6,9 @@ Any gymnasium env can be meta-trained if its *unwrapped* env has
 - ``set_task(task)``: the task for the following episodes, persisting across ``reset()``;
 - ``get_task() -> task``.
 
+An env whose benchmark fixes a separate held-out set (Meta-World) may also define
+``sample_test_tasks(n, seed) -> list[task]``; the meta-test tasks are then drawn from it.
+
 This module checks the protocol (through gymnasium wrappers and SB3 VecEnvs) and derives the seeds of
 the meta-training and meta-test task sets from one ``task_seed``.
 """
@@ -19,6 +22,9 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 TASK_PROTOCOL_METHODS = ("sample_tasks", "set_task", "get_task")
+# Optional: a benchmark with its own held-out task set (Meta-World's test tasks) draws the meta-test
+# tasks with this method instead of sample_tasks.
+TEST_TASKS_METHOD = "sample_test_tasks"
 
 
 class TaskProtocolError(TypeError):
@@ -78,17 +84,26 @@ def sample_task_sets(env: gym.Env | VecEnv, n_train_tasks: int, n_test_tasks: in
     return draw_tasks(env, n_train_tasks, train_seed, "train"), draw_tasks(env, n_test_tasks, test_seed, "test")
 
 
-def sample_test_tasks(env: gym.Env | VecEnv, n_test_tasks: int, task_seed: int) -> list:
+def held_out_task_set(env: gym.Env | VecEnv, n_test_tasks: int, task_seed: int) -> list:
     """The meta-test tasks of ``task_seed`` alone (they do not depend on the training tasks)."""
     return draw_tasks(env, n_test_tasks, derive_task_seeds(task_seed)[1], "test")
 
 
 def draw_tasks(env: gym.Env | VecEnv, n_tasks: int, seed: int, name: str) -> list:
-    """``sample_tasks(n_tasks, seed)`` of ``env``, checked to hold ``n_tasks`` tasks."""
+    """``sample_tasks(n_tasks, seed)`` of ``env`` (for the ``"test"`` set ``sample_test_tasks`` where the
+    env has that optional method), checked to hold ``n_tasks`` tasks."""
+    method = TEST_TASKS_METHOD if name == "test" and has_method(env, TEST_TASKS_METHOD) else "sample_tasks"
     if isinstance(env, VecEnv):
-        tasks = list(env.env_method("sample_tasks", n_tasks, seed, indices=0)[0])
+        tasks = list(env.env_method(method, n_tasks, seed, indices=0)[0])
     else:
-        tasks = list(env.unwrapped.sample_tasks(n_tasks, seed))
+        tasks = list(getattr(env.unwrapped, method)(n_tasks, seed))
     if len(tasks) != n_tasks:
-        raise ValueError(f"sample_tasks({n_tasks}, seed) returned {len(tasks)} {name} tasks, expected {n_tasks}.")
+        raise ValueError(f"{method}({n_tasks}, seed) returned {len(tasks)} {name} tasks, expected {n_tasks}.")
     return tasks
+
+
+def has_method(env: gym.Env | VecEnv, name: str) -> bool:
+    """Whether the unwrapped env (a VecEnv's first sub-env) has a method ``name``."""
+    if isinstance(env, VecEnv):
+        return bool(env.has_attr(name)) and callable(env.get_attr(name, indices=0)[0])
+    return callable(getattr(env.unwrapped, name, None))
