@@ -119,3 +119,82 @@ SocialRL/SocialNavigation-v0:
     n_prior_steps: 400
     n_extra_posterior_steps: 600
     eval_freq: 25
+
+# The standard meta-RL benchmarks (docs/benchmarks.md; pip install -e ".[mujoco]" / ".[metaworld]").
+# paper: the original PEARL code's configs/*.json for the MuJoCo families (500 iterations of 5 tasks); the
+# PEARL paper has no Meta-World experiment, so ML1's paper scale is default.paper with its 50 + 50 goals.
+# The cpu entries follow the racer's (the same 200-step horizon) with the original's latent size.
+PEARLMujoco/HalfCheetahVel-v0:
+  n_timesteps: 200000           # about 19 CPU minutes in fp32 (13.7 s per iteration, measured on the AMX Xeon)
+  latent_dim: 5
+  paper:
+    n_timesteps: 2700000        # 100 x 2000 initial steps + 500 iterations x 5 x (400 + 600)
+    n_test_tasks: 30
+    context_batch_size: 100
+    eval_freq: 10
+
+PEARLMujoco/HalfCheetahDir-v0:
+  n_timesteps: 100000
+  latent_dim: 5
+  n_train_tasks: 2              # forward and backward; the test tasks are the same two
+  n_test_tasks: 2
+  meta_batch_size: 2
+  n_tasks_per_iteration: 2
+  n_initial_steps: 1000
+  paper:
+    n_timesteps: 5004000        # 2 x 2000 initial + 500 iterations x 5 x (1000 + 1000)
+    n_initial_steps: 2000       # the env's cpu keys sit above default.paper
+    n_tasks_per_iteration: 5
+    n_prior_steps: 1000
+    n_extra_posterior_steps: 1000
+    context_batch_size: 256
+    eval_freq: 10
+
+PEARLMujoco/AntDir-v0:
+  n_timesteps: 100000
+  latent_dim: 5
+  n_train_tasks: 2              # forward and backward (the paper's Ant-Fwd-Back)
+  n_test_tasks: 2
+  meta_batch_size: 2
+  n_tasks_per_iteration: 2
+  n_initial_steps: 1000
+  paper:
+    n_timesteps: 2504000        # 2 x 2000 initial + 500 iterations x 5 x (400 + 600)
+    n_initial_steps: 2000
+    n_prior_steps: 400
+    n_extra_posterior_steps: 600
+    n_tasks_per_iteration: 5
+    gradient_steps: 4000
+    context_batch_size: 256
+    eval_freq: 10
+
+PEARLMujoco/AntGoal-v0:
+  n_timesteps: 200000
+  latent_dim: 5
+  paper:
+    n_timesteps: 2800000        # 150 x 2000 initial + 500 iterations x 5 x (400 + 600)
+    n_train_tasks: 150
+    n_test_tasks: 30
+    kl_lambda: 1.0
+    meta_batch_size: 10
+    gradient_steps: 4000
+    context_batch_size: 256
+    eval_freq: 10
+
+MetaWorldML1/reach-v3: &ml1
+  n_timesteps: 400000           # about 22 CPU minutes in fp32 (16 s per iteration of 5 x 1000 steps, measured)
+  latent_dim: 5
+  n_train_tasks: 50             # ML1's 50 training goals; the test tasks come from its 50 held-out goals
+  n_initial_steps: 500          # one 500-step episode per goal
+  n_prior_steps: 500
+  n_extra_posterior_steps: 500
+  paper:
+    n_test_tasks: 50
+    n_timesteps: 2600000        # 50 x 2000 initial + 500 iterations x 5 x (400 + 600)
+    n_initial_steps: 2000
+    n_prior_steps: 400
+    n_extra_posterior_steps: 600
+
+MetaWorldML1/push-v3: *ml1
+
+MetaWorldML1/pick-place-v3: *ml1

@@ -97,3 +97,37 @@ SocialRL/SocialNavigation-v0:
     n_timesteps: 6000000
     eval_freq: 125000
     learning_starts: 200000
+
+# The standard meta-RL benchmarks (docs/benchmarks.md): the references at PEARL's cpu-scale budgets, with
+# PEARL's ratio of gradient steps to environment steps and its initial collection as learning_starts.
+PEARLMujoco/HalfCheetahVel-v0: &pearl_mujoco_100_tasks
+  n_timesteps: 200000
+  eval_freq: 10000              # PEARL: every 5 iterations of 5 x 400 steps
+  learning_starts: 40000        # PEARL: 100 tasks x 400
+  train_freq: 4                 # PEARL: 500 gradient steps per 5 x 400 steps
+  gradient_steps: 1
+
+PEARLMujoco/AntGoal-v0: *pearl_mujoco_100_tasks
+
+PEARLMujoco/HalfCheetahDir-v0: &pearl_mujoco_2_tasks
+  n_timesteps: 100000
+  n_train_tasks: 2
+  n_test_tasks: 2
+  eval_freq: 4000               # PEARL: every 5 iterations of 2 x 400 steps
+  learning_starts: 2000         # PEARL: 2 tasks x 1000
+  train_freq: 2                 # PEARL: 500 gradient steps per 2 x 400 steps (1.6 per step)
+  gradient_steps: 1
+
+PEARLMujoco/AntDir-v0: *pearl_mujoco_2_tasks
+
+MetaWorldML1/reach-v3: &ml1
+  n_timesteps: 400000
+  n_train_tasks: 50
+  eval_freq: 25000              # PEARL: every 5 iterations of 5 x 1000 steps
+  learning_starts: 25000        # PEARL: 50 tasks x 500
+  train_freq: 10                # PEARL: 500 gradient steps per 5 x 1000 steps
+  gradient_steps: 1
+
+MetaWorldML1/push-v3: *ml1
+
+MetaWorldML1/pick-place-v3: *ml1
