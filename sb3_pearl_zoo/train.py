@@ -21,11 +21,21 @@ from sb3_pearl.common.tasks import TaskProtocolError
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.experiment import ALGORITHMS, DEVICES, read_config, resolve_config, resume, run
 from sb3_pearl_zoo.hyperparams import SCALES, ConfigError, parse_overrides
+from sb3_pearl_zoo.registry import ALGOS, ALIASES
+
+
+def algorithm_list() -> str:
+    """The registry's algorithms, one line each, and the old names they keep (the ``--help`` epilog)."""
+    lines = [f"  {name:<14} {spec.description}" for name, spec in ALGOS.items()]
+    lines += [f"  {alias:<14} old name of {target}" for alias, target in ALIASES.items()]
+    return "algorithms (--algo):\n" + "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of train.py."""
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, epilog=algorithm_list(), formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--algo", help=f"algorithm: {', '.join(ALGORITHMS)}")
     parser.add_argument("--env", help="env id, e.g. SocialRL/Racer-v0")
     parser.add_argument("--seed", type=int, help="seed of the run (default 0)")

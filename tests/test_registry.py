@@ -59,3 +59,11 @@ def test_a_run_filed_under_the_old_name_is_found_again(tmp_path):
     write_config(old_folder, old_config, ["train.py", "--algo", "pearl"])
     assert find_run(tmp_path, config) == old_folder
     assert find_run(tmp_path, resolve_config("rbf_pearl", POINT)) is None
+
+
+def test_train_py_help_lists_every_algorithm_and_old_name():
+    from sb3_pearl_zoo.train import algorithm_list
+
+    listed = algorithm_list()
+    assert all(f"  {name} " in listed and ALGOS[name].description in listed for name in ALGOS)
+    assert "pearl          old name of mlp_pearl" in listed
