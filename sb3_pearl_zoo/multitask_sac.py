@@ -27,7 +27,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_pearl.common.callbacks import PeriodicEvalCallback
-from sb3_pearl.common.evaluation import evaluate_on_tasks
+from sb3_pearl.common.evaluation import score_on_tasks
 from sb3_pearl.common.task_wrappers import TaskEncodingWrapper, TaskSetWrapper
 from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
 from sb3_pearl_zoo.training_job import TrainingJob, train_sb3_model
@@ -82,7 +82,7 @@ def train_multitask_sac(job: TrainingJob) -> SAC:
     )
     eval_env = DummyVecEnv([lambda: Monitor(observed_env(make_env(), observe_task))])
     evaluation = PeriodicEvalCallback(
-        functools.partial(evaluate_on_tasks, env=eval_env, tasks=test_tasks, seed=job.eval_seed),
+        functools.partial(score_on_tasks, env=eval_env, tasks=test_tasks, seed=job.eval_seed),
         job.config.eval_freq,
         str(job.run_dir),
         verbose=job.verbose,

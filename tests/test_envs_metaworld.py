@@ -211,3 +211,31 @@ def test_a_tiny_pearl_run_learns_on_reach(reach):
     # PEARL meta-trains on the benchmark's training goals and meta-tests on its held-out ones.
     assert all(split == "train" for split, _ in model.train_tasks)
     assert all(split == "test" for split, _ in model.test_tasks)
+
+
+def test_a_meta_test_on_reach_records_the_success_rate(reach, tmp_path):
+    from sb3_pearl import MetaEvalCallback
+
+    model = PEARL(
+        "RBFContextPolicy",
+        reach,
+        n_train_tasks=2,
+        n_test_tasks=2,
+        latent_dim=2,
+        n_initial_steps=20,
+        n_tasks_per_iteration=2,
+        n_prior_steps=10,
+        n_extra_posterior_steps=10,
+        gradient_steps=2,
+        batch_size=16,
+        context_batch_size=8,
+        meta_batch_size=2,
+        seed=0,
+        policy_kwargs={"net_arch": [16], "encoder_net_arch": [16]},
+    )
+    callback = MetaEvalCallback(gym.make(REACH), eval_freq=1, n_explore_steps=10, log_path=str(tmp_path), verbose=0)
+    model.learn(total_timesteps=60, callback=callback)
+    with np.load(tmp_path / "evaluations.npz") as data:
+        successes = data["task_successes"]
+        assert successes.shape == data["task_returns"].shape
+        assert set(np.unique(successes)) <= {0.0, 1.0}

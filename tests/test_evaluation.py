@@ -212,3 +212,81 @@ def test_evaluations_npz_has_the_evaluation_log_layout(maml_model, tmp_path):
         assert data["results"].shape == data["ep_lengths"].shape == (2, 2)
         assert (data["ep_lengths"] == EPISODE).all()
         np.testing.assert_array_equal(data["results"], data["task_returns"].reshape(2, 2))
+
+
+# -- success rates: where the env reports success, every meta-test records each episode's ---------------
+class SucceedsFrom(gym.Wrapper):
+    """The point robot reporting ``info["is_success"]``: true from step ``first`` of each episode on."""
+
+    def __init__(self, env: gym.Env, first: int):
+        super().__init__(env)
+        self.first, self.steps = first, 0
+
+    def reset(self, **kwargs):
+        self.steps = 0
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = super().step(action)
+        self.steps += 1
+        return observation, reward, terminated, truncated, {**info, "is_success": self.steps >= self.first}
+
+
+def success_envs(first: int | None, width: int) -> DummyVecEnv:
+    def make() -> gym.Env:
+        env = gym.make(POINT)
+        return env if first is None else SucceedsFrom(env, first)
+
+    return DummyVecEnv([make] * width)
+
+
+@pytest.mark.parametrize(("first", "expected"), [(5, 1.0), (EPISODE + 1, 0.0), (None, None)])
+def test_pearls_meta_test_scores_each_episodes_success(trained_model, first, expected):
+    from sb3_pearl.common.evaluation import success_key
+    from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
+
+    scores = evaluate_meta_estimates(
+        trained_model, success_envs(first, 2), trained_model.test_tasks, ["product", "mean"], 20, 2, seed=0
+    )
+    if expected is None:  # an env that never reports success scores none
+        assert set(scores) == {"product", "mean"}
+        return
+    for estimate in ("product", "mean"):
+        successes, lengths = scores[success_key(estimate)]
+        assert successes.shape == (5, 2) and (successes == expected).all()
+        np.testing.assert_array_equal(lengths, scores[estimate][1])
+    # The same returns as without success reports: success is only read from info.
+    plain = evaluate_meta_estimates(
+        trained_model, success_envs(None, 2), trained_model.test_tasks, ["product", "mean"], 20, 2, seed=0
+    )
+    np.testing.assert_array_equal(scores["product"][0], plain["product"][0])
+
+
+@pytest.mark.parametrize(("first", "expected"), [(5, 1.0), (EPISODE + 1, 0.0)])
+def test_an_sb3_policys_meta_test_scores_success_too(first, expected):
+    from stable_baselines3 import SAC
+
+    from sb3_pearl.common.evaluation import score_on_tasks, success_key
+
+    tasks = gym.make(POINT).unwrapped.sample_tasks(3, 0)
+    model = SAC("MlpPolicy", gym.make(POINT), learning_starts=10, seed=0)
+    scores = score_on_tasks(model, success_envs(first, 1), tasks, n_eval_episodes=2, seed=0)
+    successes, _ = scores[success_key(POLICY)]
+    assert successes.shape == (3, 2) and (successes == expected).all()
+    assert success_key(POLICY) not in score_on_tasks(model, success_envs(None, 1), tasks, seed=0)
+
+
+def test_the_meta_test_callback_writes_and_resumes_the_successes(point_env, tmp_path):
+    from sb3_pearl.common.callbacks import EvaluationLog
+
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    callback = MetaEvalCallback(
+        success_envs(5, 2), eval_freq=1, n_explore_steps=20, log_path=str(tmp_path), extra_posteriors=["mean"]
+    )
+    model.learn(total_timesteps=300, callback=callback)
+    data = np.load(tmp_path / "evaluations.npz")
+    assert data["task_successes"].shape == data["task_successes_mean"].shape == data["task_returns"].shape
+    assert (data["task_successes"] == 1.0).all()
+    log = EvaluationLog()
+    assert log.continue_from(str(tmp_path / "evaluations.npz"), max_timesteps=240) == 1
+    assert set(log.successes) == {"", "mean"} and len(log.successes[""]) == 1

@@ -558,3 +558,22 @@ def test_a_finished_run_and_default_valued_keys_pass_the_cell_check(logdir):
         edit_config(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_{number}", n_timesteps=300)  # evaluated at the end
     edit_config(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_1", hyperparams={"freeze_encoder": False})
     assert "Racer" in plots.final_table(logdir, envs=[RACER])
+
+
+def test_table_and_curves_score_the_success_rate_where_runs_recorded_it(tmp_path):
+    reach = "MetaWorldML1/reach-v3"
+    for seed, rate in ((1, 0.25), (2, 0.75)):
+        run_dir = write_run(tmp_path, "rbf_pearl", reach, seed, np.full((3, N_TASKS), 100.0), META_STEPS)
+        with np.load(run_dir / "evaluations.npz") as data:
+            arrays = dict(data)
+        successes = (np.arange(N_TASKS) < rate * N_TASKS).astype(float)
+        arrays["task_successes"] = np.tile(successes, (3, 1))[:, :, None]
+        np.savez(run_dir / "evaluations.npz", **arrays)
+    table = plots.final_table(tmp_path, [reach], reps=50, score="success")
+    assert "| RBF-PEARL | 0.50 ± 0.25" in table.replace("**", "")
+    assert "100" in plots.final_table(tmp_path, [reach], reps=50)  # the return, as before
+    figure = plots.curves_figure(tmp_path, reach, score="success")
+    assert figure.axes[0].get_ylabel() == "meta-test success rate"
+    plain = write_run(tmp_path / "plain", "rbf_pearl", reach, 1, np.zeros((3, N_TASKS)), META_STEPS)
+    with pytest.raises(PlotError, match=r"no success record \('task_successes'\)"):
+        plots.final_table(plain.parents[1], [reach], reps=50, score="success")

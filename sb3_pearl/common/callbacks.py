@@ -17,6 +17,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.common.atomic_files import savez_atomically
+from sb3_pearl.common.evaluation import POLICY, SUCCESS_SUFFIX, Scores, success_key
 
 
 class IterationCallback(BaseCallback):
@@ -66,10 +67,13 @@ class EvaluationLog:
     ``task_returns`` ``[n_evals, n_tasks, n_eval_episodes]`` and ``iterations`` ``[n_evals]`` (PEARL's
     iteration count; the number of gradient updates for SB3 algorithms; left out where no single count
     applies, as for the per-task SAC baselines). A PEARL meta-test that also
-    scores other z estimates adds ``task_returns_<estimate>`` (same shape) for each of them.
+    scores other z estimates adds ``task_returns_<estimate>`` (same shape) for each of them. Where the env
+    reports success (``info["success"]``, Meta-World), ``task_successes`` (and ``task_successes_<estimate>``)
+    hold each episode's success, 1 or 0, in the same shape.
     """
 
     EXTRA_PREFIX = "task_returns_"
+    SUCCESS_KEY = "task_successes"
 
     def __init__(self) -> None:
         self.timesteps: list[int] = []
@@ -77,6 +81,8 @@ class EvaluationLog:
         self.task_returns: list[np.ndarray] = []
         self.task_lengths: list[np.ndarray] = []
         self.extra_returns: dict[str, list[np.ndarray]] = {}
+        # By estimate; "" is the recorded score's own.
+        self.successes: dict[str, list[np.ndarray]] = {}
 
     def append(
         self,
@@ -85,21 +91,27 @@ class EvaluationLog:
         returns: np.ndarray,
         lengths: np.ndarray,
         extra_returns: dict[str, np.ndarray] | None = None,
+        successes: dict[str, np.ndarray] | None = None,
     ) -> None:
-        """Record one evaluation: ``returns`` and ``lengths`` of shape ``[n_tasks, n_eval_episodes]``, and
-        the returns of other estimates by name (the same names at every evaluation)."""
-        extra_returns = extra_returns or {}
+        """Record one evaluation: ``returns`` and ``lengths`` of shape ``[n_tasks, n_eval_episodes]``, the
+        returns of other estimates by name, and the episodes' successes by estimate (``""``: the recorded
+        score's own), the same names at every evaluation."""
+        extra_returns, successes = extra_returns or {}, successes or {}
         if self.timesteps and set(extra_returns) != set(self.extra_returns):
             raise ValueError(
                 f"Every evaluation must score the same estimates: {sorted(self.extra_returns)} before, "
                 f"now {sorted(extra_returns)}."
             )
+        if self.timesteps and set(successes) != set(self.successes):
+            raise ValueError(f"Every evaluation must report success alike: {sorted(self.successes)} before.")
         self.timesteps.append(int(timesteps))
         self.iterations.append(None if iteration is None else int(iteration))
         self.task_returns.append(np.asarray(returns, dtype=float))
         self.task_lengths.append(np.asarray(lengths, dtype=np.int64))
         for name, values in extra_returns.items():
             self.extra_returns.setdefault(name, []).append(np.asarray(values, dtype=float))
+        for name, values in successes.items():
+            self.successes.setdefault(name, []).append(np.asarray(values, dtype=float))
 
     def continue_from(self, path: str, max_timesteps: int) -> int:
         """Take over the evaluations of an earlier ``evaluations.npz`` up to ``max_timesteps`` steps.
@@ -128,27 +140,49 @@ class EvaluationLog:
                 for key in data.files
                 if key.startswith(self.EXTRA_PREFIX)
             }
+            self.successes = {
+                key[len(self.SUCCESS_KEY) + 1 :]: list(data[key][kept])
+                for key in data.files
+                if key.startswith(self.SUCCESS_KEY)
+            }
         return len(self.timesteps)
 
     def record(
         self,
         callback: BaseCallback,
         iteration: int | None,
-        returns: np.ndarray,
-        lengths: np.ndarray,
+        scores: Scores,
+        recorded: str,
         what: str,
         key: str,
         log_path: str | None,
-        extra_returns: dict[str, np.ndarray] | None = None,
     ) -> None:
-        """Append one evaluation at the callback's step count, log and print it (:func:`record_evaluation`:
-        ``eval/mean_<key>``, and ``eval/mean_<key>_<name>`` for each extra score) and write the file to
-        ``log_path`` (None: not written)."""
-        extra_returns = extra_returns or {}
-        self.append(callback.num_timesteps, iteration, returns, lengths, extra_returns)
+        """Append one evaluation at the callback's step count, log and print it, and write the file to
+        ``log_path`` (None: not written).
+
+        :param scores: what the meta-test scored (:data:`sb3_pearl.common.evaluation.Scores`): ``recorded``'s
+            returns and lengths, further estimates' returns, and successes under ``success_key(name)``.
+        :param recorded: the score that ``results`` and ``task_returns`` hold.
+        :param key: logged as ``eval/mean_<key>`` (``eval/mean_<key>_<name>`` for each further estimate,
+            ``eval/success_rate`` and ``eval/success_rate_<name>`` where the env reports success).
+        """
+        returns, lengths = scores[recorded]
+        names = [name for name in scores if not name.endswith(SUCCESS_SUFFIX)]
+        extra_returns = {name: scores[name][0] for name in names if name != recorded}
+        successes = {
+            ("" if name == recorded else name): scores[success_key(name)][0]
+            for name in names
+            if success_key(name) in scores
+        }
+        self.append(callback.num_timesteps, iteration, returns, lengths, extra_returns, successes)
         record_evaluation(callback, returns, f"{what} at {callback.num_timesteps} steps", key)
         for name, values in extra_returns.items():
             record_evaluation(callback, values, f"  with the {name} estimate", f"{key}_{name}")
+        for name, values in successes.items():
+            rate = float(values.mean())
+            callback.logger.record(f"eval/success_rate{'_' + name if name else ''}", rate)
+            if callback.verbose >= 1:
+                print(f"  success rate{' with the ' + name + ' estimate' if name else ''}: {rate:.2f}")
         if log_path is not None:
             self.save(log_path)
 
@@ -166,6 +200,10 @@ class EvaluationLog:
             ep_lengths=task_lengths.reshape(len(task_lengths), -1),
             task_returns=task_returns,
             **{f"{self.EXTRA_PREFIX}{name}": np.stack(values) for name, values in self.extra_returns.items()},
+            **{
+                self.SUCCESS_KEY + (f"_{name}" if name else ""): np.stack(values)
+                for name, values in self.successes.items()
+            },
         )
 
 
@@ -174,9 +212,9 @@ class MetaTestCallback(IterationCallback):
 
     Writes ``evaluations.npz`` in ``log_path`` (layout: :class:`EvaluationLog`) and logs
     ``eval/mean_meta_return`` and ``eval/std_meta_return``. Subclasses say how the model adapts to a
-    task in :meth:`evaluate_tasks` (PEARL: :class:`sb3_pearl.MetaEvalCallback`; MAML-PPO:
-    :class:`sb3_pearl.maml_ppo.MAMLEvalCallback`), and may score more than one thing per meta-test in
-    :meth:`evaluate_estimates`.
+    task in :meth:`evaluate_tasks` (MAML-PPO: :class:`sb3_pearl.maml_ppo.MAMLEvalCallback`), or score
+    several things per meta-test in :meth:`score_tasks` (PEARL's z estimates and successes:
+    :class:`sb3_pearl.MetaEvalCallback`).
 
     :param eval_env: env with the task protocol used for evaluation (not the training env).
     :param eval_freq: iterations between evaluations.
@@ -216,16 +254,19 @@ class MetaTestCallback(IterationCallback):
         if iteration % self.eval_freq != 0:
             return True
         tasks = self.model.test_tasks if self.tasks is None else self.tasks
-        returns, lengths, extra_returns = self.evaluate_estimates(tasks)
-        self.evaluations.record(
-            self, iteration, returns, lengths, "Meta-test", "meta_return", self.log_path, extra_returns
-        )
+        scores = self.score_tasks(tasks)
+        self.evaluations.record(self, iteration, scores, self.recorded, "Meta-test", "meta_return", self.log_path)
         return True
 
-    def evaluate_estimates(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The meta-test on ``tasks``: ``(returns, lengths)`` of the recorded score, each ``[n_tasks,
-        n_eval_episodes]``, and the returns of each further score by name (none by default)."""
-        return (*self.evaluate_tasks(tasks), {})
+    @property
+    def recorded(self) -> str:
+        """The name of the score in :meth:`score_tasks` that ``results`` records."""
+        return POLICY
+
+    def score_tasks(self, tasks: list[Any]) -> Scores:
+        """The meta-test on ``tasks`` as :data:`sb3_pearl.common.evaluation.Scores` (by default
+        :meth:`evaluate_tasks` under ``POLICY``)."""
+        return {POLICY: self.evaluate_tasks(tasks)}
 
     def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
         """The meta-test on ``tasks``: ``(returns, lengths)``, each ``[n_tasks, n_eval_episodes]``."""
@@ -252,7 +293,8 @@ class PeriodicEvalCallback(BaseCallback):
     evaluation comes at the first step on or after ``eval_freq`` steps, then every ``eval_freq`` more
     (also when several envs advance the step count together, and after a resume).
 
-    :param evaluate: ``model -> (returns, lengths)``, each ``[n_tasks, n_eval_episodes]``.
+    :param evaluate: ``model -> (returns, lengths)``, each ``[n_tasks, n_eval_episodes]``, or ``model ->
+        Scores`` with ``POLICY``'s (and, where the env reports success, ``success_key(POLICY)``'s).
     :param eval_freq: environment steps between evaluations.
     :param log_path: folder of ``evaluations.npz`` (layout: :class:`EvaluationLog`).
     :param label: what the printed line and the logged ``eval/mean_<label>`` call the return.
@@ -260,7 +302,7 @@ class PeriodicEvalCallback(BaseCallback):
 
     def __init__(
         self,
-        evaluate: Callable[[BaseAlgorithm], tuple[np.ndarray, np.ndarray]],
+        evaluate: Callable[[BaseAlgorithm], tuple[np.ndarray, np.ndarray] | Scores],
         eval_freq: int,
         log_path: str,
         label: str = "test_return",
@@ -285,9 +327,11 @@ class PeriodicEvalCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_evaluation:
-            returns, lengths = self.evaluate(self.model)
+            scores = self.evaluate(self.model)
+            if isinstance(scores, tuple):  # (returns, lengths) of one score
+                scores = {POLICY: scores}
             iteration = getattr(self.model, "_n_updates", 0)
-            self.evaluations.record(self, iteration, returns, lengths, "Test tasks", self.label, self.log_path)
+            self.evaluations.record(self, iteration, scores, POLICY, "Test tasks", self.label, self.log_path)
             self.next_evaluation = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
         return True
 

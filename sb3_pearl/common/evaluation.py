@@ -25,6 +25,54 @@ from sb3_pearl.common.tasks import check_task_protocol
 Scores = dict[str, tuple[np.ndarray, np.ndarray]]
 EvaluateWave = Callable[[VecEnv, "int | None"], Scores]
 POLICY = "policy"
+# Where an env reports success (Meta-World's info["success"], SB3's info["is_success"]), a wave also
+# scores each episode's success (1 if any of its steps succeeded, else 0) under success_key(name).
+SUCCESS_INFO_KEYS = ("success", "is_success")
+SUCCESS_SUFFIX = "/success"
+
+
+def success_key(name: str) -> str:
+    """The key of the episodes' successes of the score ``name`` in a :data:`Scores` dict."""
+    return f"{name}{SUCCESS_SUFFIX}"
+
+
+def step_success(info: dict[str, Any]) -> float | None:
+    """1.0 or 0.0 if the step's ``info`` says whether the task succeeded, else None."""
+    for key in SUCCESS_INFO_KEYS:
+        if key in info:
+            return float(bool(info[key]))
+    return None
+
+
+class SuccessTracker:
+    """Per sub-env: whether the running episode has succeeded so far, and each finished episode's success.
+
+    :param n_envs: sub-envs tracked.
+    :param n_episodes: episodes recorded per sub-env (later ones are ignored).
+    """
+
+    def __init__(self, n_envs: int, n_episodes: int):
+        self.successes = np.zeros((n_envs, n_episodes))
+        self.running = np.zeros(n_envs)
+        self.done_episodes = np.zeros(n_envs, dtype=np.int64)
+        self.reported = False
+
+    def step(self, index: int, info: dict[str, Any], done: bool) -> None:
+        """Take sub-env ``index``'s step (its ``info``, and whether its episode ended there)."""
+        success = step_success(info)
+        if success is not None:
+            self.reported = True
+            self.running[index] = max(self.running[index], success)
+        if done:
+            episode = self.done_episodes[index]
+            if episode < self.successes.shape[1]:
+                self.successes[index, episode] = self.running[index]
+                self.done_episodes[index] += 1
+            self.running[index] = 0.0
+
+    def result(self) -> np.ndarray | None:
+        """``[n_envs, n_episodes]`` successes, or None if the env never reported any."""
+        return self.successes if self.reported else None
 
 
 def meta_test(
@@ -92,12 +140,38 @@ def adapt_then_evaluate_policy(
             model.adapt(vec_env, n_steps=n_explore_steps, seed=seed, **adapt_kwargs)
         if seed is not None:
             vec_env.seed(seed)
+        tracker = SuccessTracker(1, n_eval_episodes)
         returns, lengths = evaluate_policy(
-            model, vec_env, n_eval_episodes=n_eval_episodes, deterministic=deterministic, return_episode_rewards=True
+            model,
+            vec_env,
+            n_eval_episodes=n_eval_episodes,
+            deterministic=deterministic,
+            return_episode_rewards=True,
+            callback=lambda step, _: tracker.step(0, step["info"], bool(step["done"])),
         )
-        return {POLICY: (np.array([returns], dtype=float), np.array([lengths], dtype=np.int64))}
+        lengths = np.array([lengths], dtype=np.int64)
+        scores = {POLICY: (np.array([returns], dtype=float), lengths)}
+        if (successes := tracker.result()) is not None:
+            scores[success_key(POLICY)] = (successes, lengths)
+        return scores
 
     return evaluate_wave
+
+
+def score_on_tasks(
+    model: Any,
+    env: gym.Env | VecEnv,
+    tasks: Sequence[Any],
+    n_explore_steps: int = 0,
+    n_eval_episodes: int = 1,
+    deterministic: bool = True,
+    seed: int | None = None,
+    **adapt_kwargs: Any,
+) -> Scores:
+    """:func:`evaluate_on_tasks` as :data:`Scores`: ``POLICY``'s returns and lengths, and (where the env
+    reports success) ``success_key(POLICY)``'s episode successes."""
+    wave = adapt_then_evaluate_policy(model, n_explore_steps, n_eval_episodes, deterministic, **adapt_kwargs)
+    return meta_test(env, tasks, wave, n_eval_episodes, seed)
 
 
 def evaluate_on_tasks(
@@ -118,5 +192,6 @@ def evaluate_on_tasks(
 
     :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
     """
-    wave = adapt_then_evaluate_policy(model, n_explore_steps, n_eval_episodes, deterministic, **adapt_kwargs)
-    return meta_test(env, tasks, wave, n_eval_episodes, seed)[POLICY]
+    return score_on_tasks(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed, **adapt_kwargs)[
+        POLICY
+    ]

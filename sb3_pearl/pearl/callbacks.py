@@ -6,12 +6,12 @@ from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.common.callbacks import MetaTestCallback
+from sb3_pearl.common.evaluation import Scores
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR
-from sb3_pearl.pearl.evaluation import evaluate_meta, evaluate_meta_estimates
+from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
 
 
 class MetaEvalCallback(MetaTestCallback):
@@ -57,32 +57,20 @@ class MetaEvalCallback(MetaTestCallback):
         self.posterior = posterior
         self.extra_posteriors = tuple(extra_posteriors)
 
-    def evaluate_estimates(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The meta-test on ``tasks``: ``(returns, lengths)`` of the posterior, each ``[n_tasks,
-        n_eval_episodes]``, and the returns of each extra estimate by name."""
-        if not self.extra_posteriors:
-            return (*self.evaluate_tasks(tasks), {})
-        scored = evaluate_meta_estimates(
+    @property
+    def recorded(self) -> str:
+        """``results`` records the ``posterior`` estimate's returns."""
+        return self.posterior
+
+    def score_tasks(self, tasks: list[Any]) -> Scores:
+        """The meta-test on ``tasks`` with the posterior and every extra estimate, on the same exploration
+        and episodes (and their successes where the env reports them)."""
+        return evaluate_meta_estimates(
             self.model,
             self.eval_env,
             tasks,
             (self.posterior, *self.extra_posteriors),
             n_explore_steps=self.n_explore_steps,
             n_eval_episodes=self.n_eval_episodes,
-            seed=self.seed,
-        )
-        returns, lengths = scored[self.posterior]
-        return returns, lengths, {name: scored[name][0] for name in self.extra_posteriors}
-
-    def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
-        """The meta-test on ``tasks`` with the posterior: ``(returns, lengths)``, each ``[n_tasks,
-        n_eval_episodes]``."""
-        return evaluate_meta(
-            self.model,
-            self.eval_env,
-            tasks,
-            n_explore_steps=self.n_explore_steps,
-            n_eval_episodes=self.n_eval_episodes,
-            posterior=self.posterior,
             seed=self.seed,
         )

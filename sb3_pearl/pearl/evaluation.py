@@ -13,7 +13,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_pearl.common.evaluation import Scores, meta_test
+from sb3_pearl.common.evaluation import Scores, SuccessTracker, meta_test, success_key
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR
 
 if TYPE_CHECKING:
@@ -73,10 +73,14 @@ def evaluate_meta_estimates(
     """
 
     def evaluate_wave(vec_env: VecEnv, wave_seed: int | None) -> Scores:
-        return {
-            estimate: run_episodes(model, vec_env, z, n_eval_episodes, deterministic, wave_seed)
-            for estimate, z in model.infer_z_estimates(vec_env, n_explore_steps, estimates, wave_seed).items()
-        }
+        scores: Scores = {}
+        for estimate, z in model.infer_z_estimates(vec_env, n_explore_steps, estimates, wave_seed).items():
+            tracker = SuccessTracker(vec_env.num_envs, n_eval_episodes)
+            returns, lengths = run_episodes(model, vec_env, z, n_eval_episodes, deterministic, wave_seed, tracker)
+            scores[estimate] = (returns, lengths)
+            if (successes := tracker.result()) is not None:
+                scores[success_key(estimate)] = (successes, lengths)
+        return scores
 
     return meta_test(env, tasks, evaluate_wave, n_eval_episodes, seed)
 
@@ -88,6 +92,7 @@ def run_episodes(
     n_episodes: int,
     deterministic: bool,
     seed: int | None,
+    successes: SuccessTracker | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``n_episodes`` episodes in every sub-env ``j`` with task variable ``z[j]``, all stepped together.
 
@@ -95,6 +100,8 @@ def run_episodes(
     stochastic policy draws sub-env ``j``'s noise from a generator seeded ``seed + j``. A sub-env that has
     its episodes keeps stepping until all have, as in SB3's ``evaluate_policy``; those steps are not
     counted. Returns are the Monitor's (``info["episode"]``) where a sub-env has one, else the summed rewards.
+    ``successes``, if given, takes every counted step's ``info`` (the episodes' successes, where the env
+    reports them).
 
     :return: ``(returns, lengths)``, each ``[num_envs, n_episodes]``.
     """
@@ -116,6 +123,9 @@ def run_episodes(
         obs, rewards, dones, infos = vec_env.step(model.policy.unscale_action(scaled_action.cpu().numpy()))
         running_returns += rewards
         running_lengths += 1
+        if successes is not None:
+            for index in np.flatnonzero(done_episodes < n_episodes):
+                successes.step(index, infos[index], bool(dones[index]))
         for index in np.flatnonzero(dones):
             episode = done_episodes[index]
             if episode < n_episodes:

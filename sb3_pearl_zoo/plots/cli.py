@@ -14,10 +14,11 @@ from sb3_pearl_zoo.plots.collapse import collapse_figure
 from sb3_pearl_zoo.plots.compute import compute_table
 from sb3_pearl_zoo.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl_zoo.plots.latents import TASK_SETS, latents_figure, rbf_figure
-from sb3_pearl_zoo.plots.runs import PlotError
+from sb3_pearl_zoo.plots.runs import SCORES, PlotError
 from sb3_pearl_zoo.plots.table import DEFAULT_BOOTSTRAP_REPS, final_table
 from sb3_pearl_zoo.plots.trajectories import trajectories_figure
 
+SCORE_HELP = "return (default) or success: the success rate, for runs on envs that report info['success']"
 POSTERIOR_HELP = (
     "PEARL runs: the meta-test z estimate to score (default: each run's own; others if train.py --eval-also "
     "scored them)"
@@ -50,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     curves.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     curves.add_argument("--algos", nargs="+", help="algorithm folders to draw (default: all but sac)")
     curves.add_argument("--posterior", help=POSTERIOR_HELP)
+    curves.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
     curves.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
     sac = add("sac", "per-task SAC learning curve vs the PEARL variants' final returns")
     sac.add_argument("logdir")
@@ -67,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="score a run by its mean over its last N meta-tests (default 1: the final one)",
     )
     table.add_argument("--posterior", help=POSTERIOR_HELP)
+    table.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
     table.add_argument(
         "--json", metavar="FILE", help="also write the cells as JSON: {algorithm: {env id: {mean, ...}}}"
     )
@@ -119,7 +122,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     if getattr(args, "last", 1) < 1:
         raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
     if args.command == "curves":
-        return curves_figure(args.logdir, args.env, args.algos, args.posterior, args.allow_mixed)
+        return curves_figure(args.logdir, args.env, args.algos, args.posterior, args.allow_mixed, args.score)
     if args.command == "sac":
         return sac_figure(args.logdir, args.env)
     if args.command == "table":
@@ -134,6 +137,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
             posterior=args.posterior,
             json_path=args.json,
             allow_mixed=args.allow_mixed,
+            score=args.score,
         )
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)

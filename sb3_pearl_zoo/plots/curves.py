@@ -77,15 +77,17 @@ def curves_figure(
     algos: Sequence[str] | None = None,
     posterior: str | None = None,
     allow_mixed: bool = False,
+    score: str = "return",
 ) -> Figure:
-    """Meta-test return vs meta-training environment steps, one line per algorithm, SAC-200 as a level.
+    """Meta-test return (or, with ``score="success"``, success rate) vs meta-training environment steps, one
+    line per algorithm, SAC-200 as a level.
 
     The paper's main result figure: each line is the mean over seeds (band: std) of the mean return over
     the meta-test tasks. ``sac`` (per-task SAC, another x axis) is left out; see :func:`sac_figure`. Runs
     that are not seeds of one experiment are refused unless ``allow_mixed`` (see
     :func:`~sb3_pearl_zoo.plots.runs.check_cells`).
     """
-    runs = load_env_runs(logdir, env_id, algos, posterior)
+    runs = load_env_runs(logdir, env_id, algos, posterior, score)
     check_cells(runs, env_id, allow_mixed)
     runs = {algo: algo_runs for algo, algo_runs in runs.items() if algo not in PER_TASK_ALGOS}
     if not runs:
@@ -95,7 +97,11 @@ def curves_figure(
     for algo, algo_runs in runs.items():
         draw = draw_level if algo in LEVEL_ALGOS else draw_curve
         draw(axis, algo, algo_name(algo), algo_runs)
-    axis.set(title=env_name(env_id), xlabel="meta-training environment steps", ylabel="meta-test return")
+    axis.set(
+        title=env_name(env_id),
+        xlabel="meta-training environment steps",
+        ylabel=f"meta-test {'success rate' if score == 'success' else 'return'}",
+    )
     axis.legend(loc="best")
     return figure
 
@@ -157,6 +163,10 @@ def frozen_encoder_figure(logdirs: str | Path | Sequence[str | Path], env_id: st
         else:
             label = f"{algo_name(algo)} on {algo_name(source)}'s frozen encoder"
             draw_curve(axis, source, label, group, linestyle="--")
-    axis.set(title=env_name(env_id), xlabel="meta-training environment steps", ylabel="meta-test return")
+    axis.set(
+        title=env_name(env_id),
+        xlabel="meta-training environment steps",
+        ylabel="meta-test return",
+    )
     axis.legend(loc="best")
     return figure

@@ -54,6 +54,7 @@ ENV_NAMES = {
     "SocialRL/Racer-v0": "Racer",
     "SocialRL/PointRobot-v0": "Point robot",
 }
+SCORES = ("return", "success")  # what the plots score a meta-test by
 DEFAULT_EXPLORE_STEPS = 200  # the paper's adaptation budget, if a run's config does not say
 DEFAULT_POSTERIOR = "mean"  # the meta-test z estimate of runs whose config does not say
 RUN_FOLDER = re.compile(r"^(?P<slug>.+)_(?P<index>\d+)$")
@@ -158,13 +159,17 @@ def explore_steps(run_dir: Path) -> int:
     return int((load_config(run_dir).get("eval") or {}).get("n_explore_steps", DEFAULT_EXPLORE_STEPS))
 
 
-def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None) -> Evaluations:
+def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None, score: str = "return") -> Evaluations:
     """Read a run's ``evaluations.npz``, checking the keys and shapes that the plots rely on.
 
     :param posterior: for a PEARL run, the meta-test z estimate to read: the run's own (config
         ``eval.posterior``) or one it also scored (``task_returns_<estimate>``, train.py ``--eval-also``);
         None reads the run's own. Other algorithms have one score and ignore it.
+    :param score: ``"return"``, or ``"success"``: the episodes' success rate (``task_successes``, which runs
+        on envs that report ``info["success"]`` record, e.g. Meta-World) in place of the return.
     """
+    if score not in SCORES:
+        raise PlotError(f"Unknown score {score!r}; allowed: {', '.join(SCORES)}.")
     path = require_file(run_dir / "evaluations.npz", "the run has no evaluations (still running, or not a run?)")
     with np.load(path) as data:
         missing = {"timesteps", "results"} - set(data.files)
@@ -178,6 +183,16 @@ def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None) -> 
             if key != "task_returns":
                 task_returns = np.asarray(data[key], dtype=np.float64)
                 results = task_returns.reshape(len(task_returns), -1)
+        if score == "success":
+            returns_key = "task_returns" if posterior is None or algo not in PEARL_ALGOS else key
+            success = returns_key.replace("task_returns", "task_successes", 1)
+            if success not in data.files:
+                raise PlotError(
+                    f"{path} has no success record ({success!r}): only runs on envs that report "
+                    'info["success"] (Meta-World, say) have one.'
+                )
+            task_returns = np.asarray(data[success], dtype=np.float64)
+            results = task_returns.reshape(len(task_returns), -1)
     if results.ndim != 2 or len(results) != len(timesteps) or len(timesteps) == 0:
         raise PlotError(
             f"{path}: 'results' must have shape [evaluations, tasks * episodes] with one row per timestep "
@@ -254,7 +269,11 @@ def describe_available(logdir: str | Path) -> str:
 
 
 def load_env_runs(
-    logdir: str | Path, env_id: str, algos: Sequence[str] | None = None, posterior: str | None = None
+    logdir: str | Path,
+    env_id: str,
+    algos: Sequence[str] | None = None,
+    posterior: str | None = None,
+    score: str = "return",
 ) -> dict[str, list[Evaluations]]:
     """Every run of ``env_id`` in ``logdir`` by algorithm folder, in the paper's order.
 
@@ -281,7 +300,7 @@ def load_env_runs(
     for algo in sort_algos(list(folders)):
         for run_dir in folders[algo]:
             if (run_dir / "evaluations.npz").is_file():
-                runs.setdefault(algo, []).append(load_evaluations(run_dir, algo, posterior))
+                runs.setdefault(algo, []).append(load_evaluations(run_dir, algo, posterior, score))
             else:
                 warnings.warn(f"Skipping {run_dir}: no evaluations.npz yet.", stacklevel=2)
     if not runs:

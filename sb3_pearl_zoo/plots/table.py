@@ -185,6 +185,7 @@ def final_table(
     posterior: str | None = None,
     json_path: str | Path | None = None,
     allow_mixed: bool = False,
+    score: str = "return",
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
@@ -197,12 +198,13 @@ def final_table(
     run's own). ``json_path`` also writes the same cells as JSON (:func:`cells_as_json`), for scripts.
     A cell whose runs are not seeds of one experiment (duplicate seeds, unfinished runs, other settings,
     non-finite scores) is refused, or with ``allow_mixed`` averaged with a warning
-    (:func:`~sb3_pearl_zoo.plots.runs.check_cells`).
+    (:func:`~sb3_pearl_zoo.plots.runs.check_cells`). ``score="success"`` tabulates the success rate (runs on
+    envs that report ``info["success"]``) in place of the return.
     """
     env_ids = table_envs(logdir, envs)
     columns = {}
     for env_id in env_ids:
-        runs = load_env_runs(logdir, env_id, posterior=posterior)
+        runs = load_env_runs(logdir, env_id, posterior=posterior, score=score)
         check_cells(runs, env_id, allow_mixed)
         columns[env_id] = {algo: final_scores(algo_runs, last) for algo, algo_runs in runs.items()}
     intervals = {env_id: iqm_intervals(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
