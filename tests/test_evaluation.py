@@ -290,3 +290,10 @@ def test_the_meta_test_callback_writes_and_resumes_the_successes(point_env, tmp_
     log = EvaluationLog()
     assert log.continue_from(str(tmp_path / "evaluations.npz"), max_timesteps=240) == 1
     assert set(log.successes) == {"", "mean"} and len(log.successes[""]) == 1
+
+
+def test_maml_ppos_meta_test_scores_success_too(maml_model, tmp_path):
+    evaluation = MAMLEvalCallback(success_envs(5, 1), eval_freq=1, n_explore_steps=30, log_path=str(tmp_path))
+    maml_model.learn(total_timesteps=1, callback=evaluation)
+    with np.load(tmp_path / "evaluations.npz") as data:
+        assert (data["task_successes"] == 1.0).all() and data["task_successes"].shape == data["task_returns"].shape

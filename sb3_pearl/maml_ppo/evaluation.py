@@ -11,7 +11,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.common.callbacks import MetaTestCallback
-from sb3_pearl.common.evaluation import evaluate_on_tasks
+from sb3_pearl.common.evaluation import POLICY, Scores, score_on_tasks
 from sb3_pearl.maml_ppo.maml_ppo import MAMLPPO
 
 
@@ -38,9 +38,23 @@ def evaluate_maml(
     :param deterministic: act with the Gaussian's mean in the evaluation episodes.
     :return: ``(returns, lengths)``, each of shape ``[len(tasks), n_eval_episodes]``.
     """
+    return score_maml(model, env, tasks, n_explore_steps, seed, n_eval_episodes, deterministic)[POLICY]
+
+
+def score_maml(
+    model: MAMLPPO,
+    env: gym.Env | VecEnv,
+    tasks: Sequence[Any],
+    n_explore_steps: int = 200,
+    seed: int | None = None,
+    n_eval_episodes: int = 1,
+    deterministic: bool = True,
+) -> Scores:
+    """:func:`evaluate_maml` as :data:`~sb3_pearl.common.evaluation.Scores`: ``POLICY``'s returns and
+    lengths and, where the env reports success, the episodes' successes."""
     saved = model._adapted_parameters
     try:
-        return evaluate_on_tasks(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed)
+        return score_on_tasks(model, env, tasks, n_explore_steps, n_eval_episodes, deterministic, seed)
     finally:
         model._adapted_parameters = saved
 
@@ -61,8 +75,8 @@ class MAMLEvalCallback(MetaTestCallback):
         if self.n_explore_steps < 1:
             raise ValueError(f"n_explore_steps must be >= 1 (the inner step's data), got {self.n_explore_steps}.")
 
-    def evaluate_tasks(self, tasks: list[Any]) -> tuple[np.ndarray, np.ndarray]:
-        return evaluate_maml(
+    def score_tasks(self, tasks: list[Any]) -> Scores:
+        return score_maml(
             self.model,
             self.eval_env,
             tasks,
