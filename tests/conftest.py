@@ -49,6 +49,24 @@ def tiny_pearl_kwargs(**overrides) -> dict:
     return kwargs
 
 
+# A few dozen steps on a benchmark env (2 tasks, 60 steps): enough to see that PEARL runs on it.
+TINY_BENCHMARK_PEARL = dict(
+    n_train_tasks=2,
+    n_test_tasks=2,
+    latent_dim=2,
+    n_initial_steps=20,
+    n_tasks_per_iteration=2,
+    n_prior_steps=10,
+    n_extra_posterior_steps=10,
+    gradient_steps=2,
+    batch_size=16,
+    context_batch_size=8,
+    meta_batch_size=2,
+    seed=0,
+    policy_kwargs={"net_arch": [16], "encoder_net_arch": [16]},
+)
+
+
 @pytest.fixture
 def point_env() -> gym.Env:
     return gym.make("SocialRL/PointRobot-v0")

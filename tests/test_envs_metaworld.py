@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("metaworld", reason='the MetaWorldML1/* envs need Meta-World: pip install -e ".[metaworld]"')
 
+from conftest import TINY_BENCHMARK_PEARL
 from gymnasium.utils.env_checker import check_env as gymnasium_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -189,23 +190,7 @@ def test_making_one_without_metaworld_names_the_extra_to_install(monkeypatch):
 
 
 def test_a_tiny_pearl_run_learns_on_reach(reach):
-    model = PEARL(
-        "RBFContextPolicy",
-        reach,
-        n_train_tasks=2,
-        n_test_tasks=2,
-        latent_dim=2,
-        n_initial_steps=20,
-        n_tasks_per_iteration=2,
-        n_prior_steps=10,
-        n_extra_posterior_steps=10,
-        gradient_steps=2,
-        batch_size=16,
-        context_batch_size=8,
-        meta_batch_size=2,
-        seed=0,
-        policy_kwargs={"net_arch": [16], "encoder_net_arch": [16]},
-    )
+    model = PEARL("RBFContextPolicy", reach, **TINY_BENCHMARK_PEARL)
     model.learn(total_timesteps=60)
     assert model.num_timesteps >= 60
     # PEARL meta-trains on the benchmark's training goals and meta-tests on its held-out ones.
@@ -216,23 +201,7 @@ def test_a_tiny_pearl_run_learns_on_reach(reach):
 def test_a_meta_test_on_reach_records_the_success_rate(reach, tmp_path):
     from sb3_pearl import MetaEvalCallback
 
-    model = PEARL(
-        "RBFContextPolicy",
-        reach,
-        n_train_tasks=2,
-        n_test_tasks=2,
-        latent_dim=2,
-        n_initial_steps=20,
-        n_tasks_per_iteration=2,
-        n_prior_steps=10,
-        n_extra_posterior_steps=10,
-        gradient_steps=2,
-        batch_size=16,
-        context_batch_size=8,
-        meta_batch_size=2,
-        seed=0,
-        policy_kwargs={"net_arch": [16], "encoder_net_arch": [16]},
-    )
+    model = PEARL("RBFContextPolicy", reach, **TINY_BENCHMARK_PEARL)
     callback = MetaEvalCallback(gym.make(REACH), eval_freq=1, n_explore_steps=10, log_path=str(tmp_path), verbose=0)
     model.learn(total_timesteps=60, callback=callback)
     with np.load(tmp_path / "evaluations.npz") as data:

@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("mujoco", reason='the PEARLMujoco/* envs need MuJoCo: pip install -e ".[mujoco]"')
 
+from conftest import TINY_BENCHMARK_PEARL
 from gymnasium.utils.env_checker import check_env as gymnasium_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -293,22 +294,6 @@ def test_making_one_without_mujoco_names_the_extra_to_install(monkeypatch):
 
 
 def test_a_tiny_pearl_run_learns_on_each_family(env_id):
-    model = PEARL(
-        "RBFContextPolicy",
-        gym.make(env_id),
-        n_train_tasks=2,
-        n_test_tasks=2,
-        latent_dim=2,
-        n_initial_steps=20,
-        n_tasks_per_iteration=2,
-        n_prior_steps=10,
-        n_extra_posterior_steps=10,
-        gradient_steps=2,
-        batch_size=16,
-        context_batch_size=8,
-        meta_batch_size=2,
-        seed=0,
-        policy_kwargs={"net_arch": [16], "encoder_net_arch": [16]},
-    )
+    model = PEARL("RBFContextPolicy", gym.make(env_id), **TINY_BENCHMARK_PEARL)
     model.learn(total_timesteps=60)
     assert model.num_timesteps >= 60
