@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pathlib
 
 import numpy as np
@@ -77,3 +78,36 @@ def test_without_references_a_cell_has_no_gap(tmp_path, monkeypatch):
     assert "references" not in cell
     assert "gap_closed" not in cell["product"]
     assert cell["product"]["mean"] == pytest.approx(810)
+
+
+def test_references_at_another_budget_are_not_used(tmp_path, monkeypatch):
+    monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
+    grid = tmp_path / "budget"
+    write_run(grid, "rbf_pearl", 1, [880, 880], n_timesteps=300_000)
+    write_run(grid, "blind_sac", 1, [850, 850])  # the cpu scale's 150,000 steps
+    write_run(grid, "oracle_sac", 1, [950, 950])
+
+    (cell,) = generalisation_summary.summarise(tmp_path, last=2)["cells"]
+
+    assert "references" not in cell
+    assert "gap_closed" not in cell["product"]
+
+
+def test_reference_runs_are_listed_per_setting(tmp_path, monkeypatch):
+    monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
+    grid = tmp_path / "refcheck"  # a grid of reference runs only
+    write_run(grid, "oracle_sac", 1, [900, 940], overrides={"n_train_tasks": 400})
+    write_run(grid, "oracle_sac", 2, [920, 960], overrides={"n_train_tasks": 400})
+    write_run(grid, "oracle_sac", 3, [800, 800])
+
+    result = generalisation_summary.summarise(tmp_path, last=1)
+
+    assert result["cells"] == []
+    by_change = {json.dumps(row["changed"]): row for row in result["reference_cells"]}
+    default, more_tasks = by_change["{}"], by_change['{"n_train_tasks": 400}']
+    assert default["changed"] == {} and default["seeds"] == {"2": pytest.approx(800)}
+    assert more_tasks["changed"] == {"n_train_tasks": 400}
+    assert more_tasks["n_seeds"] == 2
+    assert more_tasks["mean"] == pytest.approx(950)
+    assert more_tasks["std"] == pytest.approx(10)
+    assert "Oracle SAC" in generalisation_summary.reference_markdown(result)

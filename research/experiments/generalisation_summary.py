@@ -7,8 +7,11 @@ grid, env and the hyperparameters that differ from the cpu-scale file (``n_train
 each cell's mean and std over seeds and the share of the task-blind-to-oracle gap it closes are printed as
 Markdown and written to ``--out`` as JSON. The references are scored the same way: a grid that changes the
 budget holds its own task-blind and oracle SAC runs at that budget (``blind_sac/``, ``oracle_sac/`` beside
-``rbf_pearl/``), whose mean over seeds it uses for each env; other grids use
-``research/results/reproduction/table_last5.json``.
+``rbf_pearl/``), whose mean over seeds it uses for each env and step budget (a cell uses them only where
+both were trained for as many steps as it was); other cells use
+``research/results/reproduction/table_last5.json``. The reference runs themselves are listed too, per
+grid, env, algorithm and changed setting (a grid may hold nothing but reference runs, as a check of how
+the references depend on a setting).
 
     python -m research.experiments.generalisation_summary [--root research/results/generalisation] [--last 5] \
         [--out FILE]
@@ -39,8 +42,8 @@ RUN_SETTINGS = ("n_timesteps", "eval_freq")
 REFERENCE_ALGOS = {"blind_sac": "Task-blind SAC", "oracle_sac": "Oracle SAC"}
 
 
-def configuration(run_dir: pathlib.Path) -> tuple[str, str, int, dict[str, Any]]:
-    """(algo, env id, seed, the hyperparameters that differ from the cpu-scale file) of a run folder."""
+def configuration(run_dir: pathlib.Path) -> tuple[str, str, int, int, dict[str, Any]]:
+    """(algo, env id, seed, step budget, the settings that differ from the cpu-scale file) of a run folder."""
     config = yaml.safe_load((run_dir / "config.yml").read_text())
     default = resolve_config(config["algo"], config["env_id"])
     changed = {key: config[key] for key in RUN_SETTINGS if key in config and getattr(default, key) != config[key]}
@@ -49,7 +52,7 @@ def configuration(run_dir: pathlib.Path) -> tuple[str, str, int, dict[str, Any]]
         for key, value in config["hyperparams"].items()
         if key not in NOT_THE_CONFIGURATION and default.hyperparams.get(key, value) != value
     )
-    return config["algo"], config["env_id"], int(config["seed"]), changed
+    return config["algo"], config["env_id"], int(config["seed"]), int(config["n_timesteps"]), changed
 
 
 def run_scores(run_dir: pathlib.Path, algo: str, last: int) -> dict[str, dict[str, float]]:
@@ -88,24 +91,29 @@ def reference_levels(env_id: str, own: dict[str, list[float]]) -> tuple[float, f
 
 
 def summarise(root: pathlib.Path, last: int) -> dict[str, Any]:
-    """Every run's scores and every cell's mean, std and gap closed, by grid."""
-    runs, cells, references = [], {}, {}
+    """Every run's scores, every cell's mean, std and gap closed, and the reference runs' cells, by grid."""
+    runs, cells, budgets = [], {}, {}
+    # (grid, env, steps) -> {algo: [last-N scores]}; (grid, env, algo, changed) -> {seed: last-N score}.
+    references: dict[tuple[str, str, int], dict[str, list[float]]] = {}
+    reference_cells: dict[tuple[str, str, str, str], dict[int, float]] = {}
     for config_file in sorted(root.glob("*/*/*/config.yml")):
         run_dir = config_file.parent
-        algo, env_id, seed, changed = configuration(run_dir)
+        algo, env_id, seed, n_timesteps, changed = configuration(run_dir)
         grid = run_dir.parents[1].name
         if algo in REFERENCE_ALGOS:
-            evaluations = load_evaluations(run_dir, algo)
-            own = references.setdefault((grid, env_id), {})
-            own.setdefault(algo, []).append(float(evaluations.returns[-last:].mean()))
+            score = float(load_evaluations(run_dir, algo).returns[-last:].mean())
+            references.setdefault((grid, env_id, n_timesteps), {}).setdefault(algo, []).append(score)
+            reference_cells.setdefault((grid, env_id, algo, json.dumps(changed, sort_keys=True)), {})[seed] = score
             continue
         scores = run_scores(run_dir, algo, last)
         runs.append({"grid": grid, "run": str(run_dir), "env_id": env_id, "seed": seed, "changed": changed, **scores})
         key = (grid, env_id, json.dumps(changed, sort_keys=True))
         cells.setdefault(key, []).append(scores)
+        budgets[key] = n_timesteps
     summary = []
-    for (grid, env_id, changed), members in sorted(cells.items()):
-        levels = reference_levels(env_id, references.get((grid, env_id), {}))
+    for key, members in sorted(cells.items()):
+        grid, env_id, changed = key
+        levels = reference_levels(env_id, references.get((grid, env_id, budgets[key]), {}))
         row: dict[str, Any] = {"grid": grid, "env_id": env_id, "changed": json.loads(changed), "n_seeds": len(members)}
         if levels is not None:
             row["references"] = {"blind": levels[0], "oracle": levels[1], "source": levels[2]}
@@ -119,7 +127,26 @@ def summarise(root: pathlib.Path, last: int) -> dict[str, Any]:
                 blind, oracle, _ = levels
                 row[estimate]["gap_closed"] = (mean - blind) / (oracle - blind)
         summary.append(row)
-    return {"last": last, "references": str(REFERENCES), "runs": runs, "cells": summary}
+    reference_summary = [
+        {
+            "grid": grid,
+            "env_id": env_id,
+            "algo": algo,
+            "changed": json.loads(changed),
+            "n_seeds": len(by_seed),
+            "seeds": {str(seed): value for seed, value in sorted(by_seed.items())},
+            "mean": float(np.mean(list(by_seed.values()))),
+            "std": float(np.std(list(by_seed.values()))),
+        }
+        for (grid, env_id, algo, changed), by_seed in sorted(reference_cells.items())
+    ]
+    return {
+        "last": last,
+        "default_references": str(REFERENCES),
+        "runs": runs,
+        "cells": summary,
+        "reference_cells": reference_summary,
+    }
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -142,6 +169,19 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def reference_markdown(result: dict[str, Any]) -> str:
+    """The grids' own reference runs as a Markdown table: last-N score per seed, mean ± std."""
+    lines = ["| grid | env | algorithm | changed | seeds (last N) | mean ± std |", "|---|---|---|---|---|---|"]
+    for row in result["reference_cells"]:
+        changed = ", ".join(f"{key}: {value}" for key, value in row["changed"].items()) or "(cpu scale)"
+        seeds = ", ".join(f"{seed}: {value:.1f}" for seed, value in row["seeds"].items())
+        lines.append(
+            f"| {row['grid']} | {row['env_id']} | {REFERENCE_ALGOS[row['algo']]} | {changed} | {seeds} | "
+            f"{row['mean']:.1f} ± {row['std']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--root", type=pathlib.Path, default=RESULTS / "generalisation")
@@ -151,6 +191,9 @@ def main() -> None:
     result = summarise(args.root, args.last)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(markdown(result))
+    if result["reference_cells"]:
+        print()
+        print(reference_markdown(result))
 
 
 if __name__ == "__main__":
