@@ -34,6 +34,7 @@ def write_run(
         "seed": number - 1,
         "n_timesteps": config.n_timesteps,
         "eval_freq": config.eval_freq,
+        "env_kwargs": config.env_kwargs,
         "hyperparams": config.hyperparams,
         "eval": {"posterior": "product"},
     }
@@ -111,3 +112,13 @@ def test_reference_runs_are_listed_per_setting(tmp_path, monkeypatch):
     assert more_tasks["mean"] == pytest.approx(950)
     assert more_tasks["std"] == pytest.approx(10)
     assert "Oracle SAC" in generalisation_summary.reference_markdown(result)
+
+
+def test_another_task_family_is_a_changed_setting(tmp_path, monkeypatch):
+    monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
+    family = {"env_kwargs": {"pan_step": 0.08}}
+    write_run(tmp_path / "family", "rbf_pearl", 1, [800, 820], overrides=family)
+
+    (cell,) = generalisation_summary.summarise(tmp_path, last=2)["cells"]
+
+    assert cell["changed"] == {"env_kwargs": {"pan_step": 0.08}}

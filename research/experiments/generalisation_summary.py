@@ -36,8 +36,9 @@ RESULTS = pathlib.Path("research/results")
 REFERENCES = RESULTS / "reproduction" / "table_last5.json"
 # Settings that say how a run was measured or where, not what was trained.
 NOT_THE_CONFIGURATION = ("precision",)
-# Run settings outside ``hyperparams`` that change what is trained (the budget) or how often it is scored.
-RUN_SETTINGS = ("n_timesteps", "eval_freq")
+# Run settings outside ``hyperparams`` that change what is trained (the budget, the task family) or how
+# often it is scored.
+RUN_SETTINGS = ("n_timesteps", "eval_freq", "env_kwargs")
 # Baselines a grid may hold as its own references, by their name in table_last5.json.
 REFERENCE_ALGOS = {"blind_sac": "Task-blind SAC", "oracle_sac": "Oracle SAC"}
 
