@@ -137,8 +137,29 @@ def final_summary(config: RunConfig, run_dir: pathlib.Path) -> str:
         line += f" with the {config.eval_posterior} z estimate, {scored}"
     levels = reference_levels(config.env_id)
     if levels is not None:
-        line += f" (task-blind {levels['task_blind']}, oracle {levels['oracle']}: {levels['source']})"
+        differences = differing_test_tasks(config)
+        if differences:
+            line += f" (the reference levels in {REFERENCES_FILE.name} were measured on other test tasks: {differences})"
+        else:
+            line += f" (task-blind {levels['task_blind']}, oracle {levels['oracle']}: {levels['source']})"
     return line + "."
+
+
+# The settings that decide which test tasks a run meets: the task family and the draw.
+TEST_TASK_SETTINGS = ("task_seed", "n_test_tasks")
+
+
+def differing_test_tasks(config: RunConfig) -> str:
+    """How the run's test tasks differ from those of the references (the cpu-scale file's), or ''."""
+    default = resolve_config(config.algo, config.env_id)
+    differences = [
+        f"{key} {config.hyperparams.get(key)} instead of {default.hyperparams.get(key)}"
+        for key in TEST_TASK_SETTINGS
+        if config.hyperparams.get(key) != default.hyperparams.get(key)
+    ]
+    if config.env_kwargs != default.env_kwargs:
+        differences.append(f"env_kwargs {config.env_kwargs} instead of {default.env_kwargs}")
+    return ", ".join(differences)
 
 
 def resume(

@@ -16,6 +16,7 @@ from sb3_pearl_zoo.experiment import (
     HYPERPARAMS_DIR,
     PEARL_ALGORITHMS,
     REFERENCES_FILE,
+    final_summary,
     reference_levels,
     resolve_config,
 )
@@ -192,6 +193,32 @@ def test_every_env_has_reference_levels_with_their_source():
         levels = reference_levels(env_id)
         assert levels is not None, env_id
         assert levels["task_blind"] < levels["oracle"] and levels["source"], env_id
+
+
+def write_final_evaluation(run_dir: pathlib.Path, mean_return: float) -> None:
+    """The evaluations.npz entries that final_summary reads: one meta-test over 20 tasks."""
+    run_dir.mkdir()
+    np.savez(run_dir / "evaluations.npz", timesteps=np.array([1000]), results=np.full((1, 20), mean_return))
+
+
+@pytest.mark.parametrize(
+    ("overrides", "difference"),
+    [
+        ({"env_kwargs": {"max_components": 1}}, "env_kwargs {'max_components': 1} instead of {}"),
+        ({"task_seed": 3}, "task_seed 3 instead of 0"),
+        ({"n_test_tasks": 5}, "n_test_tasks 5 instead of 20"),
+    ],
+)
+def test_the_final_line_quotes_references_only_for_their_test_tasks(tmp_path, overrides, difference):
+    levels = reference_levels("SocialRL/Racer-v0")
+    write_final_evaluation(tmp_path / "run", 55.0)
+    same = final_summary(resolve_config("blind_sac", "SocialRL/Racer-v0"), tmp_path / "run")
+    other = final_summary(resolve_config("blind_sac", "SocialRL/Racer-v0", overrides=overrides), tmp_path / "run")
+
+    assert "return 55.00 on the test tasks" in same and "return 55.00 on the test tasks" in other
+    assert f"task-blind {levels['task_blind']}, oracle {levels['oracle']}" in same
+    assert "task-blind" not in other
+    assert f"measured on other test tasks: {difference}" in other
 
 
 @pytest.mark.parametrize(("scale", "limit_gb"), [("cpu", 6.0), ("paper", 12.0)])
