@@ -139,7 +139,8 @@ def final_summary(config: RunConfig, run_dir: pathlib.Path) -> str:
     if levels is not None:
         differences = differing_test_tasks(config)
         if differences:
-            line += f" (the reference levels in {REFERENCES_FILE.name} were measured on other test tasks: {differences})"
+            source = REFERENCES_FILE.name
+            line += f" (the reference levels in {source} were measured on other test tasks: {differences})"
         else:
             line += f" (task-blind {levels['task_blind']}, oracle {levels['oracle']}: {levels['source']})"
     return line + "."
