@@ -1,0 +1,176 @@
+"""Does the encoder's z describe held-out tasks as well as it describes training tasks it was not fitted on?
+
+``task_inference.py`` shows whether the *policy* gains from the adapted z. This probe asks the question one
+step earlier, of the *encoder* alone: how much of the task (the env's ``encode_task`` vector, what the oracle
+SAC is told) can be read back from z. For each run folder the final model adapts z on ``--n-train-tasks``
+training tasks and on all test tasks (the run's exploration length, the chosen estimate, the meta-test's
+seeds), and a probe regression from z to the standardised task encoding is fitted on training tasks only:
+
+- ``train_cv``: R^2 on training tasks held out of the probe's fit (``--folds``-fold cross-validation). The
+  encoder was trained on these tasks' contexts; only the probe has not seen them.
+- ``test``: R^2 on the test tasks, with the probe fitted on all the training tasks. Neither the encoder
+  nor the probe has seen them.
+
+Both scores are out of the probe's sample, so ``test`` below ``train_cv`` measures what the encoder loses on
+tasks it was not trained on, while ``train_cv`` itself bounds what a probe of this kind can read from z at
+all. Two probes: ridge regression (linear in z) and k-nearest-neighbour regression (``--k`` neighbours in z,
+any shape). R^2 is averaged over the encoding's dimensions that vary across the training tasks.
+
+    python -m research.experiments.z_probe RUN_DIR [RUN_DIR ...] --out FILE [--n-train-tasks 200] \
+        [--posterior product] [--trusted]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_pearl import PEARL
+from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
+from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
+
+PROBES = ("ridge", "knn")
+
+
+def adapted_z(model: PEARL, make_env, tasks: list, n_explore_steps: int, posterior: str, width: int = 20) -> np.ndarray:
+    """z adapted to each task, ``(len(tasks), latent_dim)``; task ``i`` explores from seed ``EVAL_SEED + i``."""
+    vec_env = DummyVecEnv([make_env for _ in range(min(width, len(tasks)))])
+    zs = []
+    for start in range(0, len(tasks), vec_env.num_envs):
+        chunk = tasks[start : start + vec_env.num_envs]
+        for index, task in enumerate(chunk):
+            vec_env.env_method("set_task", task, indices=[index])
+        # infer_z seeds sub-env j with seed + j: the same z as adapt(..., seed=EVAL_SEED + start + j).
+        z = model.infer_z(vec_env, n_explore_steps, posterior, seed=EVAL_SEED + start)
+        zs.append(z.detach().cpu().numpy()[: len(chunk)])
+    vec_env.close()
+    return np.concatenate(zs)
+
+
+def fit_predict(probe: str, train_z: np.ndarray, train_y: np.ndarray, query_z: np.ndarray, k: int) -> np.ndarray:
+    """The probe's prediction of the (standardised) task encoding at ``query_z``, fitted on the training pairs."""
+    if probe == "ridge":
+        design = np.hstack([train_z, np.ones((len(train_z), 1))])
+        penalty = 1e-3 * np.eye(design.shape[1])
+        penalty[-1, -1] = 0.0  # the intercept is not shrunk
+        weights = np.linalg.solve(design.T @ design + penalty, design.T @ train_y)
+        return np.hstack([query_z, np.ones((len(query_z), 1))]) @ weights
+    distances = np.linalg.norm(query_z[:, None] - train_z[None], axis=-1)
+    nearest = np.argsort(distances, axis=1)[:, :k]
+    return train_y[nearest].mean(axis=1)
+
+
+def r_squared(target: np.ndarray, prediction: np.ndarray) -> np.ndarray:
+    """Per dimension 1 - SSE / SST of targets standardised on the training tasks: SST is taken about the
+    training tasks' mean (0), so predicting that mean scores 0 on either task set."""
+    sse = ((target - prediction) ** 2).sum(axis=0)
+    sst = (target**2).sum(axis=0)
+    return 1.0 - sse / np.maximum(sst, 1e-12)
+
+
+def probe_scores(
+    train_z: np.ndarray, train_y: np.ndarray, test_z: np.ndarray, test_y: np.ndarray, folds: int, k: int
+) -> dict[str, dict[str, Any]]:
+    """``{probe: {"train_cv": R^2, "test": R^2, "best_dimension": .., ...}}`` over the varying dimensions.
+
+    ``train_cv`` and ``test`` are means over the encoding's varying dimensions; ``best_dimension`` is the one
+    the probe reads best from z on held-out training tasks, with its two scores, since a small z may carry a
+    few of the task's numbers rather than all of them.
+    """
+    varying = train_y.std(axis=0) > 1e-8
+    mean, std = train_y[:, varying].mean(axis=0), train_y[:, varying].std(axis=0)
+    train_y, test_y = (train_y[:, varying] - mean) / std, (test_y[:, varying] - mean) / std
+    fold_of = np.arange(len(train_z)) % folds
+    scores = {}
+    for probe in PROBES:
+        held_out = np.empty_like(train_y)
+        for fold in range(folds):
+            inside = fold_of != fold
+            held_out[~inside] = fit_predict(probe, train_z[inside], train_y[inside], train_z[~inside], k)
+        test_prediction = fit_predict(probe, train_z, train_y, test_z, k)
+        train_cv, test = r_squared(train_y, held_out), r_squared(test_y, test_prediction)
+        best = int(np.argmax(train_cv))
+        scores[probe] = {
+            "train_cv": float(train_cv.mean()),
+            "test": float(test.mean()),
+            "best_dimension": int(np.flatnonzero(varying)[best]),
+            "best_train_cv": float(train_cv[best]),
+            "best_test": float(test[best]),
+            "per_dimension": {
+                "dimension": np.flatnonzero(varying).tolist(),
+                "train_cv": train_cv.tolist(),
+                "test": test.tolist(),
+            },
+        }
+    return scores
+
+
+def evaluate_run(
+    run_dir: pathlib.Path, n_train_tasks: int, posterior: str, folds: int, k: int, trusted: bool
+) -> dict[str, Any]:
+    """z on training and test tasks, and the probes' held-out R^2 on each, for one run folder."""
+    config = read_config(run_dir)
+    env = config.make_env()
+    unwrapped = env.unwrapped
+    if not callable(getattr(unwrapped, "encode_task", None)):
+        raise SystemExit(f"{config.env_id} has no encode_task(task): the probe needs the task as a vector.")
+    model = PEARL.load(run_dir / "model.zip", env=env, device="cpu", safe=not trusted)
+    train_tasks, test_tasks = list(model.train_tasks[:n_train_tasks]), list(model.test_tasks)
+    if len(train_tasks) <= folds:
+        raise SystemExit(f"--n-train-tasks must exceed --folds ({folds}); the run has {len(train_tasks)} to use.")
+    train_z = adapted_z(model, config.make_env, train_tasks, config.n_explore_steps, posterior)
+    test_z = adapted_z(model, config.make_env, test_tasks, config.n_explore_steps, posterior)
+    train_y = np.stack([unwrapped.encode_task(task) for task in train_tasks]).astype(np.float64)
+    test_y = np.stack([unwrapped.encode_task(task) for task in test_tasks]).astype(np.float64)
+    return {
+        "algo": config.algo,
+        "env_id": config.env_id,
+        "seed": config.seed,
+        "posterior": posterior,
+        "n_train_tasks": len(train_tasks),
+        "n_test_tasks": len(test_tasks),
+        "probes": probe_scores(train_z, train_y, test_z, test_y, folds, k),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
+    parser.add_argument("--out", type=pathlib.Path, required=True, help="JSON file to write")
+    parser.add_argument("--n-train-tasks", type=int, default=200, help="training tasks to adapt to (default 200)")
+    parser.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, default="product", help="z estimate")
+    parser.add_argument("--folds", type=int, default=5, help="cross-validation folds over training tasks")
+    parser.add_argument("--k", type=int, default=5, help="neighbours of the k-NN probe")
+    parser.add_argument(
+        "--trusted",
+        action="store_true",
+        help="the run folders are your own: load zips saved before models kept a plain copy (unpickles them)",
+    )
+    args = parser.parse_args()
+    results = {
+        str(run_dir): evaluate_run(run_dir, args.n_train_tasks, args.posterior, args.folds, args.k, args.trusted)
+        for run_dir in args.run_dirs
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(
+        "| run | ridge: train (held out) | ridge: test | ridge, best dimension: train / test "
+        "| k-NN: train (held out) | k-NN: test | k-NN, best dimension: train / test |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for run_dir, result in results.items():
+        cells = []
+        for probe in PROBES:
+            scores = result["probes"][probe]
+            best = f"{scores['best_train_cv']:.2f} / {scores['best_test']:.2f}"
+            cells.append(f"{scores['train_cv']:.2f} | {scores['test']:.2f} | {best}")
+        print(f"| {run_dir} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
