@@ -1,23 +1,35 @@
 """Does the encoder's z describe held-out tasks as well as it describes training tasks it was not fitted on?
 
 ``task_inference.py`` shows whether the *policy* gains from the adapted z. This probe asks the question one
-step earlier, of the *encoder* alone: how much of the task (the env's ``encode_task`` vector, what the oracle
-SAC is told) can be read back from z. For each run folder the final model adapts z on ``--n-train-tasks``
-training tasks and on all test tasks (the run's exploration length, the chosen estimate, the meta-test's
-seeds), and a probe regression from z to the standardised task encoding is fitted on training tasks only:
+step earlier, of the *encoder* alone: how much of the task can be read back from z. For each run folder the
+final model adapts z on ``--n-train-tasks`` training tasks and on all test tasks (the run's exploration
+length, the chosen estimate, the meta-test's seeds), and a probe regression from z to a standardised task
+description is fitted on training tasks only:
 
 - ``train_cv``: R^2 on training tasks held out of the probe's fit (``--folds``-fold cross-validation). The
   encoder was trained on these tasks' contexts; only the probe has not seen them.
 - ``test``: R^2 on the test tasks, with the probe fitted on all the training tasks. Neither the encoder
   nor the probe has seen them.
 
-Both scores are out of the probe's sample, so ``test`` below ``train_cv`` measures what the encoder loses on
-tasks it was not trained on, while ``train_cv`` itself bounds what a probe of this kind can read from z at
-all. Two probes: ridge regression (linear in z) and k-nearest-neighbour regression (``--k`` neighbours in z,
-any shape). R^2 is averaged over the encoding's dimensions that vary across the training tasks.
+Both scores are out of the probe's sample, so ``test`` below ``train_cv`` is what the encoder loses on tasks
+it was not trained on. Two probes: ridge regression (linear in z) and k-nearest-neighbour regression
+(``--k`` neighbours in z, any shape). R^2 is averaged over the description's dimensions that vary across the
+training tasks; with no signal, ridge scores slightly below 0 and k-NN about ``-1/k``.
+
+Task descriptions (``--target``):
+
+- ``encoding``: the env's ``encode_task`` vector, what the oracle SAC is told (any env with it);
+- ``racer_reward_curves``: for the racer, each marker's reward as a function of the distance to it,
+  ``max_j exp(-(d - mu_kj)^2 / sigma_kj)`` on ``N_CURVE_POINTS`` distances from 0 to the torus's largest: a
+  description without the encoding's component slots, which jump where the reward does not.
+
+Also reported, whatever the target: ``reidentification``, how often a task adapted a second time (other
+exploration seeds) has its own first z as the nearest first z among ``REID_GROUP`` tasks (chance
+``1/REID_GROUP``), on training and on test tasks. A z that labels each training task without describing the
+task space re-identifies training tasks and not test tasks; a z that is a function of the task does both.
 
     python -m research.experiments.z_probe RUN_DIR [RUN_DIR ...] --out FILE [--n-train-tasks 200] \
-        [--posterior product] [--trusted]
+        [--target encoding] [--posterior product] [--trusted]
 """
 
 from __future__ import annotations
@@ -30,23 +42,59 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from envs.racer import MAX_TORUS_DISTANCE
 from sb3_pearl import PEARL
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
 
 PROBES = ("ridge", "knn")
+TARGETS = ("encoding", "racer_reward_curves")
+N_CURVE_POINTS = 50  # 0.014 apart: finer than the narrowest bump (sqrt(0.001) = 0.03)
+# Tasks per re-identification group (the test set's size), and the seed offset of the second adaptation.
+REID_GROUP = 20
+SECOND_SEED_OFFSET = 100_000
 
 
-def adapted_z(model: PEARL, make_env, tasks: list, n_explore_steps: int, posterior: str, width: int = 20) -> np.ndarray:
-    """z adapted to each task, ``(len(tasks), latent_dim)``; task ``i`` explores from seed ``EVAL_SEED + i``."""
+def racer_reward_curves(task: dict) -> np.ndarray:
+    """Each marker's reward against the distance to it, on ``N_CURVE_POINTS`` distances: ``(K * points,)``."""
+    distances = np.linspace(0.0, MAX_TORUS_DISTANCE, N_CURVE_POINTS)
+    curves = []
+    for mu, sigma, count in zip(task["mu"], task["sigma"], task["n_components"], strict=True):
+        bumps = np.exp(-((distances[:, None] - mu[None, :count]) ** 2) / sigma[None, :count])
+        curves.append(bumps.max(axis=1))
+    return np.concatenate(curves)
+
+
+def describe(env, tasks: list, target: str) -> np.ndarray:
+    """The tasks' descriptions for ``target``, ``(len(tasks), dims)``."""
+    unwrapped = env.unwrapped
+    if target == "encoding":
+        if not callable(getattr(unwrapped, "encode_task", None)):
+            raise SystemExit(f"{unwrapped.spec.id if unwrapped.spec else unwrapped} has no encode_task(task).")
+        return np.stack([unwrapped.encode_task(task) for task in tasks]).astype(np.float64)
+    if not isinstance(tasks[0], dict) or set(tasks[0]) != {"mu", "sigma", "n_components"}:
+        raise SystemExit("--target racer_reward_curves needs racer tasks (dicts of mu, sigma, n_components).")
+    return np.stack([racer_reward_curves(task) for task in tasks])
+
+
+def adapted_z(
+    model: PEARL,
+    make_env,
+    tasks: list,
+    n_explore_steps: int,
+    posterior: str,
+    width: int = 20,
+    first_seed: int = EVAL_SEED,
+) -> np.ndarray:
+    """z adapted to each task, ``(len(tasks), latent_dim)``; task ``i`` explores from seed ``first_seed + i``."""
     vec_env = DummyVecEnv([make_env for _ in range(min(width, len(tasks)))])
     zs = []
     for start in range(0, len(tasks), vec_env.num_envs):
         chunk = tasks[start : start + vec_env.num_envs]
         for index, task in enumerate(chunk):
             vec_env.env_method("set_task", task, indices=[index])
-        # infer_z seeds sub-env j with seed + j: the same z as adapt(..., seed=EVAL_SEED + start + j).
-        z = model.infer_z(vec_env, n_explore_steps, posterior, seed=EVAL_SEED + start)
+        # infer_z seeds sub-env j with seed + j: the same z as adapt(..., seed=first_seed + start + j).
+        z = model.infer_z(vec_env, n_explore_steps, posterior, seed=first_seed + start)
         zs.append(z.detach().cpu().numpy()[: len(chunk)])
     vec_env.close()
     return np.concatenate(zs)
@@ -110,31 +158,55 @@ def probe_scores(
     return scores
 
 
+def reidentification(first_z: np.ndarray, second_z: np.ndarray, group: int = REID_GROUP) -> float:
+    """Share of tasks whose second z is nearest to their own first z, within consecutive groups of ``group``."""
+    hits = []
+    for start in range(0, len(first_z) - group + 1, group):
+        first, second = first_z[start : start + group], second_z[start : start + group]
+        nearest = np.linalg.norm(second[:, None] - first[None], axis=-1).argmin(axis=1)
+        hits.extend(nearest == np.arange(group))
+    return float(np.mean(hits))
+
+
 def evaluate_run(
-    run_dir: pathlib.Path, n_train_tasks: int, posterior: str, folds: int, k: int, trusted: bool
+    run_dir: pathlib.Path,
+    n_train_tasks: int,
+    posterior: str,
+    folds: int,
+    k: int,
+    trusted: bool,
+    target: str = "encoding",
 ) -> dict[str, Any]:
-    """z on training and test tasks, and the probes' held-out R^2 on each, for one run folder."""
+    """z on training and test tasks, the probes' held-out R^2 on each and the re-identification rates."""
     config = read_config(run_dir)
     env = config.make_env()
-    unwrapped = env.unwrapped
-    if not callable(getattr(unwrapped, "encode_task", None)):
-        raise SystemExit(f"{config.env_id} has no encode_task(task): the probe needs the task as a vector.")
     model = PEARL.load(run_dir / "model.zip", env=env, device="cpu", safe=not trusted)
     train_tasks, test_tasks = list(model.train_tasks[:n_train_tasks]), list(model.test_tasks)
     if len(train_tasks) <= folds:
         raise SystemExit(f"--n-train-tasks must exceed --folds ({folds}); the run has {len(train_tasks)} to use.")
-    train_z = adapted_z(model, config.make_env, train_tasks, config.n_explore_steps, posterior)
-    test_z = adapted_z(model, config.make_env, test_tasks, config.n_explore_steps, posterior)
-    train_y = np.stack([unwrapped.encode_task(task) for task in train_tasks]).astype(np.float64)
-    test_y = np.stack([unwrapped.encode_task(task) for task in test_tasks]).astype(np.float64)
+    train_y, test_y = describe(env, train_tasks, target), describe(env, test_tasks, target)
+
+    def adapt(tasks: list, first_seed: int) -> np.ndarray:
+        return adapted_z(model, config.make_env, tasks, config.n_explore_steps, posterior, first_seed=first_seed)
+
+    train_z, test_z = adapt(train_tasks, EVAL_SEED), adapt(test_tasks, EVAL_SEED)
+    group = min(REID_GROUP, len(test_tasks))
+    again_train = adapt(train_tasks, EVAL_SEED + SECOND_SEED_OFFSET)
+    again_test = adapt(test_tasks, EVAL_SEED + SECOND_SEED_OFFSET)
     return {
         "algo": config.algo,
         "env_id": config.env_id,
         "seed": config.seed,
         "posterior": posterior,
+        "target": target,
         "n_train_tasks": len(train_tasks),
         "n_test_tasks": len(test_tasks),
         "probes": probe_scores(train_z, train_y, test_z, test_y, folds, k),
+        "reidentification": {
+            "group": group,
+            "train": reidentification(train_z, again_train, group),
+            "test": reidentification(test_z, again_test, group),
+        },
     }
 
 
@@ -144,6 +216,7 @@ def main() -> None:
     parser.add_argument("--out", type=pathlib.Path, required=True, help="JSON file to write")
     parser.add_argument("--n-train-tasks", type=int, default=200, help="training tasks to adapt to (default 200)")
     parser.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, default="product", help="z estimate")
+    parser.add_argument("--target", choices=TARGETS, default="encoding", help="the task description to probe for")
     parser.add_argument("--folds", type=int, default=5, help="cross-validation folds over training tasks")
     parser.add_argument("--k", type=int, default=5, help="neighbours of the k-NN probe")
     parser.add_argument(
@@ -153,22 +226,27 @@ def main() -> None:
     )
     args = parser.parse_args()
     results = {
-        str(run_dir): evaluate_run(run_dir, args.n_train_tasks, args.posterior, args.folds, args.k, args.trusted)
+        str(run_dir): evaluate_run(
+            run_dir, args.n_train_tasks, args.posterior, args.folds, args.k, args.trusted, args.target
+        )
         for run_dir in args.run_dirs
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(
         "| run | ridge: train (held out) | ridge: test | ridge, best dimension: train / test "
-        "| k-NN: train (held out) | k-NN: test | k-NN, best dimension: train / test |"
+        "| k-NN: train (held out) | k-NN: test | k-NN, best dimension: train / test "
+        "| re-identified: train / test |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for run_dir, result in results.items():
         cells = []
         for probe in PROBES:
             scores = result["probes"][probe]
             best = f"{scores['best_train_cv']:.2f} / {scores['best_test']:.2f}"
             cells.append(f"{scores['train_cv']:.2f} | {scores['test']:.2f} | {best}")
+        again = result["reidentification"]
+        cells.append(f"{again['train']:.2f} / {again['test']:.2f} (of {again['group']})")
         print(f"| {run_dir} | " + " | ".join(cells) + " |")
 
 
