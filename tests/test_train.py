@@ -349,8 +349,10 @@ def test_eval_also_scores_further_estimates_and_the_table_reads_them(tmp_path, c
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
     assert "with the product z estimate" in last_line
     assert f"{mean_final:.2f} (mean z)" in last_line, "the final line shows every estimate"
-    # The reference line names the command that measured it (hyperparams/references.yml): reference_policies.
-    assert "(task-blind -15.9, oracle -6.4: python " in last_line and "reference_policies" in last_line
+    # The tiny run meets 2 of the test tasks, so the levels of hyperparams/references.yml (20 tasks) do not
+    # apply; the line says why instead (test_hyperparams checks the levels and their source otherwise).
+    assert "task-blind" not in last_line
+    assert "measured on other test tasks: n_test_tasks 2 instead of 20" in last_line
     plots_main(["table", str(tmp_path), "--posterior", "mean"])
     assert f"{mean_final:.1f}" in capsys.readouterr().out
     for argv, message in (
