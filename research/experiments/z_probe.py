@@ -133,6 +133,10 @@ def probe_scores(
     varying = train_y.std(axis=0) > 1e-8
     mean, std = train_y[:, varying].mean(axis=0), train_y[:, varying].std(axis=0)
     train_y, test_y = (train_y[:, varying] - mean) / std, (test_y[:, varying] - mean) / std
+    # z standardised too, on the training tasks: the ridge penalty and the k-NN distances then weigh every
+    # latent dimension alike, whatever its scale.
+    z_mean, z_std = train_z.mean(axis=0), np.maximum(train_z.std(axis=0), 1e-8)
+    train_z, test_z = (train_z - z_mean) / z_std, (test_z - z_mean) / z_std
     fold_of = np.arange(len(train_z)) % folds
     scores = {}
     for probe in PROBES:
