@@ -28,8 +28,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from research.experiments.run_arguments import add_run_folder_arguments
 from sb3_pearl import PEARL
-from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
 
 Z_CHOICES = ("own", "other", "prior_mean")
@@ -87,15 +87,8 @@ def evaluate_run(run_dir: pathlib.Path, n_tasks: int, posterior: str, trusted: b
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
-    parser.add_argument("--out", type=pathlib.Path, required=True, help="JSON file to write")
+    add_run_folder_arguments(parser)
     parser.add_argument("--n-tasks", type=int, default=20, help="tasks per set (default 20)")
-    parser.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, default="product", help="z estimate")
-    parser.add_argument(
-        "--trusted",
-        action="store_true",
-        help="the run folders are your own: load zips saved before models kept a plain copy (unpickles them)",
-    )
     args = parser.parse_args()
     results = {
         str(run_dir): evaluate_run(run_dir, args.n_tasks, args.posterior, args.trusted) for run_dir in args.run_dirs

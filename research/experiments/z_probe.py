@@ -43,8 +43,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from envs.racer import MAX_TORUS_DISTANCE
+from research.experiments.run_arguments import add_run_folder_arguments
 from sb3_pearl import PEARL
-from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
 
 PROBES = ("ridge", "knn")
@@ -216,18 +216,11 @@ def evaluate_run(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
-    parser.add_argument("--out", type=pathlib.Path, required=True, help="JSON file to write")
+    add_run_folder_arguments(parser)
     parser.add_argument("--n-train-tasks", type=int, default=200, help="training tasks to adapt to (default 200)")
-    parser.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, default="product", help="z estimate")
     parser.add_argument("--target", choices=TARGETS, default="encoding", help="the task description to probe for")
     parser.add_argument("--folds", type=int, default=5, help="cross-validation folds over training tasks")
     parser.add_argument("--k", type=int, default=5, help="neighbours of the k-NN probe")
-    parser.add_argument(
-        "--trusted",
-        action="store_true",
-        help="the run folders are your own: load zips saved before models kept a plain copy (unpickles them)",
-    )
     args = parser.parse_args()
     results = {
         str(run_dir): evaluate_run(
