@@ -152,7 +152,10 @@ TEST_TASK_SETTINGS = ("task_seed", "n_test_tasks")
 
 def differing_test_tasks(config: RunConfig) -> str:
     """How the run's test tasks differ from those of the references (the cpu-scale file's), or ''."""
-    default = resolve_config(config.algo, config.env_id)
+    try:
+        default = resolve_config(config.algo, config.env_id)
+    except ConfigError:  # no packaged entry to compare with: the levels' test tasks cannot be vouched for
+        return f"{config.algo} has no cpu-scale entry for {config.env_id} to compare the test tasks with"
     differences = [
         f"{key} {config.hyperparams.get(key)} instead of {default.hyperparams.get(key)}"
         for key in TEST_TASK_SETTINGS

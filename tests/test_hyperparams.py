@@ -221,6 +221,23 @@ def test_the_final_line_quotes_references_only_for_their_test_tasks(tmp_path, ov
     assert f"measured on other test tasks: {difference}" in other
 
 
+def test_the_final_line_survives_an_env_without_a_packaged_entry(tmp_path, monkeypatch):
+    """A run from another hyperparameter file still gets its final line, without levels nobody can vouch for."""
+    import sb3_pearl_zoo.experiment as experiment
+
+    config = resolve_config("blind_sac", "SocialRL/Racer-v0")
+    write_final_evaluation(tmp_path / "run", 55.0)
+
+    def no_entry(*args, **kwargs):
+        raise ConfigError("no entry")
+
+    monkeypatch.setattr(experiment, "resolve_config", no_entry)
+    line = final_summary(config, tmp_path / "run")
+
+    assert "return 55.00 on the test tasks" in line and "task-blind" not in line
+    assert "has no cpu-scale entry for SocialRL/Racer-v0" in line
+
+
 @pytest.mark.parametrize(("scale", "limit_gb"), [("cpu", 6.0), ("paper", 12.0)])
 def test_replay_buffers_fit_in_memory(scale, limit_gb):
     """The per-task rings are allocated up front: tasks x buffer_size x obs_dim floats."""
