@@ -106,13 +106,21 @@ def parse_item(item: str, option: str, form: str) -> tuple[str, Any]:
 
 
 def set_dotted(overrides: dict[str, Any], key: str, value: Any) -> None:
-    """``overrides[a][b] = value`` for ``key = "a.b"`` (the mappings on the way are created)."""
+    """``overrides[a][b] = value`` for ``key = "a.b"`` (the mappings on the way are created).
+
+    :raises ConfigError: if the key is already set (``-params`` and ``--grid`` give each key once, so that
+        no value is silently dropped for a later one).
+    """
     *parents, leaf = key.split(".")
     target = overrides
     for parent in parents:
         target = target.setdefault(parent, {})
         if not isinstance(target, dict):
             raise ConfigError(f"-params sets {parent!r} both to a value and to a mapping.")
+    if leaf in target:
+        raise ConfigError(
+            f"{key!r} is given twice in -params/--grid ({target[leaf]!r}, then {value!r}); give each key once."
+        )
     target[leaf] = value
 
 

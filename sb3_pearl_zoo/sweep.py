@@ -51,7 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-f", "--log-folder", default="logs", help="folder of the run folders (default logs)")
     parser.add_argument("--scale", default="cpu", help=f"hyperparameter scale: {', '.join(SCALES)} (default cpu)")
     parser.add_argument("-n", "--n-timesteps", type=int, help="override n_timesteps of every run")
-    parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
+    parser.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY:VALUE",
+        help="overrides (the option may be repeated; each key once)",
+    )
     parser.add_argument(
         "--grid",
         nargs="+",

@@ -61,7 +61,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ESTIMATE",
         help="PEARL: further meta-test z estimates scored on the same exploration (saved as task_returns_<estimate>)",
     )
-    parser.add_argument("-params", "--hyperparams", nargs="+", default=[], metavar="KEY:VALUE", help="overrides")
+    parser.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY:VALUE",
+        help="overrides (the option may be repeated; each key once)",
+    )
     parser.add_argument("-c", "--conf-file", help="hyperparameter file instead of hyperparams/<algo>.yml")
     parser.add_argument(
         "--precision", choices=["fp32", "bf16"], help="PEARL: precision of the gradient steps (the YAML key precision)"

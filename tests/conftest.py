@@ -185,8 +185,17 @@ TINY_ARGS = {
 
 
 def train_cli(log_folder: pathlib.Path, algo: str, *extra: str) -> int:
-    """train.py's main() in-process (its exit status) on the point robot with a tiny configuration."""
+    """train.py's main() in-process (its exit status) on the point robot with a tiny configuration.
+
+    ``extra`` may end with ``"-params", KEY:VALUE, ...``: those items replace the tiny configuration's
+    values of the same keys (train.py itself refuses a key given twice)."""
     cli_args, params = TINY_ARGS[canonical_name(algo)]
+    extra_params: list[str] = []
+    if "-params" in extra:
+        at = extra.index("-params")
+        extra, extra_params = extra[:at], list(extra[at + 1 :])
+    replaced = {item.partition(":")[0] for item in extra_params}
+    params = [item for item in params if item.partition(":")[0] not in replaced] + extra_params
     argv = ["--algo", algo, "--env", POINT_ROBOT, "-f", str(log_folder), "-v", "0", *cli_args, *extra]
     return train.main([*argv, "-params", *params])
 

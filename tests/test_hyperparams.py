@@ -79,6 +79,19 @@ def test_bad_override_items_are_errors(item):
         parse_overrides([item])
 
 
+@pytest.mark.parametrize(
+    "items",
+    [
+        ["kl_lambda:0.1", "kl_lambda:0.2"],
+        ["policy_kwargs.n_rbf:3", "policy_kwargs.n_rbf:5"],
+        ["policy_kwargs.n_rbf:3", "policy_kwargs:{n_rbf: 5}"],
+    ],
+)
+def test_a_key_given_twice_is_an_error_not_a_silent_override(items):
+    with pytest.raises(ConfigError, match=r"given twice in -params/--grid .*give each key once"):
+        parse_overrides(items)
+
+
 @pytest.mark.parametrize("algo", ALGORITHMS)
 @pytest.mark.parametrize("scale", ["cpu", "paper"])
 def test_every_file_resolves_for_every_env(algo, scale):

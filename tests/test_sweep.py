@@ -74,6 +74,27 @@ def test_bad_grid_fails_before_anything_runs(tmp_path):
     assert not (tmp_path / "logs").exists()
 
 
+def test_a_repeated_params_option_adds_its_items(tmp_path):
+    """Two -params options count both (argparse's default would keep only the last one's items)."""
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "--seeds", "0", "-f", "logs", "-n", "40",
+        "--status", "-params", *TINY_SAC200, "-params", "policy_kwargs.net_arch:[8]",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "'policy_kwargs.net_arch' is given twice in -params/--grid ([16], then [8])" in result.stderr
+
+
+def test_a_grid_key_that_params_also_sets_is_refused(tmp_path):
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "--seeds", "0", "-f", "logs", "-n", "40",
+        "--status", "-params", *TINY_SAC200, "gradient_steps:1", "--grid", "gradient_steps:[1, 2]",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "'gradient_steps' is given twice in -params/--grid (1, then 1)" in result.stderr
+
+
 def test_status_lists_every_cell_and_runs_nothing(tmp_path):
     params = [*TINY_SAC200, "gradient_steps:1"]
 

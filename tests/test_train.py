@@ -111,6 +111,8 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
         (source / "model.zip").unlink()
         extra = []
     cli_args, params = TINY_ARGS[algo]
+    replaced = {item.partition(":")[0] for item in extra}
+    params = [item for item in params if item.partition(":")[0] not in replaced]
     argv = ["--algo", algo, "--env", ENV_ID, "-f", str(tmp_path / "frozen"), "-v", "0", *cli_args]
     with pytest.raises(SystemExit) as error:
         train.main([*argv, "--frozen-encoder", str(source), "-params", *params, *extra])
