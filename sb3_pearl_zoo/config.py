@@ -179,6 +179,12 @@ def resolve_config(
         )
     policy_kwargs = run_values.get("policy_kwargs") or {}
     check_policy_kwargs(algo, run_values["policy"], policy_kwargs)
+    if policy_kwargs.get("context_aggregation", "product") != "product" and "mean" in (eval_posterior, *eval_also):
+        raise ConfigError(
+            f"The meta-test estimate 'mean' averages per-transition factors, which policy_kwargs."
+            f"context_aggregation: {policy_kwargs['context_aggregation']} does not have; use product, sample or "
+            "online (--eval-posterior / --eval-also)."
+        )
     env_kwargs = run_values.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise ConfigError(f"env_kwargs must be a mapping, got {env_kwargs!r}.")
@@ -211,6 +217,8 @@ def resolve_config(
 
 
 ENCODER_SHAPING_KEYS = ("latent_dim", "use_next_obs_in_context")
+# policy_kwargs that shape the encoder, with the value that their absence means.
+ENCODER_SHAPING_POLICY_KWARGS = {"encoder_net_arch": None, "context_aggregation": "product"}
 
 
 def check_encoder_source(
@@ -226,9 +234,10 @@ def check_encoder_source(
     if source.env_id != env_id:
         raise ConfigError(f"--frozen-encoder: {run_dir} was trained on {source.env_id}, this run is on {env_id}.")
     ours = {key: hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
-    ours["encoder_net_arch"] = hyperparams.get("policy_kwargs", {}).get("encoder_net_arch")
     theirs = {key: source.hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
-    theirs["encoder_net_arch"] = source.hyperparams["policy_kwargs"].get("encoder_net_arch")
+    for key, default in ENCODER_SHAPING_POLICY_KWARGS.items():
+        ours[key] = hyperparams.get("policy_kwargs", {}).get(key, default)
+        theirs[key] = source.hyperparams["policy_kwargs"].get(key, default)
     if plain(ours) != plain(theirs):
         raise ConfigError(
             f"--frozen-encoder: the encoder of {run_dir} has {theirs}, this run's would have {ours}; they must match."

@@ -291,3 +291,13 @@ def test_cpu_scale_pearl_entries_choose_their_precision_and_collect_an_iteration
         assert config.hyperparams["precision"] == "auto", env_id
         assert config.n_envs == config.hyperparams["n_tasks_per_iteration"], env_id
         assert resolve_config(algo, env_id, scale="paper").hyperparams["precision"] == "fp32", env_id
+
+
+@pytest.mark.parametrize(("posterior", "also"), [("mean", ()), ("product", ("sample", "mean"))])
+def test_the_mean_estimate_is_refused_for_a_set_encoder(posterior, also):
+    """policy_kwargs.context_aggregation: mean_pool has no per-transition factors to average."""
+    overrides = parse_overrides(["policy_kwargs.context_aggregation:mean_pool"])
+    with pytest.raises(ConfigError, match="estimate 'mean' averages per-transition factors"):
+        resolve_config("rbf_pearl", "SocialRL/Racer-v0", overrides=overrides, eval_posterior=posterior, eval_also=also)
+    config = resolve_config("rbf_pearl", "SocialRL/Racer-v0", overrides=overrides, eval_also=("sample", "online"))
+    assert config.hyperparams["policy_kwargs"]["context_aggregation"] == "mean_pool"

@@ -155,3 +155,19 @@ def test_maml_ppo_save_load_identity(maml_model, point_env, tmp_path):
     # Adapted parameters are not saved: a model saved after adapt() loads as theta.
     maml_model.save(tmp_path / "adapted")
     assert MAMLPPO.load(tmp_path / "adapted").adapted_parameters is None
+
+
+def test_a_set_encoder_model_adapts_identically_after_loading(tmp_path, point_env):
+    """policy_kwargs.context_aggregation: mean_pool is saved with the model and rebuilt by load."""
+    model = PEARL(
+        "RBFContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"context_aggregation": "mean_pool"})
+    )
+    model.learn(total_timesteps=300)
+    model.save(tmp_path / "model.zip")
+    loaded = PEARL.load(tmp_path / "model.zip", env=point_env, device="cpu")
+    assert loaded.encoder.aggregation == "mean_pool" and loaded.encoder.head is not None
+    np.testing.assert_array_equal(adapted_actions(loaded, point_env), adapted_actions(model, point_env))
+    for estimate in ("product", "sample", "online"):
+        loaded.adapt(point_env, n_steps=30, posterior=estimate, seed=3)
+    with pytest.raises(ValueError, match="'mean' estimate averages per-transition factors"):
+        loaded.adapt(point_env, n_steps=30, posterior="mean", seed=3)

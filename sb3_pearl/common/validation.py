@@ -17,6 +17,8 @@ from typing import Any
 
 from gymnasium import spaces
 
+from sb3_pearl.pearl.encoder import CONTEXT_AGGREGATIONS
+
 Rule = Callable[[Any], str | None]  # None if the value is allowed, else what is allowed
 
 
@@ -249,6 +251,7 @@ CONTEXT_POLICY_RULES: dict[str, Rule] = {
     "rbf_range": interval,
     "n_critics": SIZE,
     "reward_decoder_net_arch": optional(integer_list()),
+    "context_aggregation": one_of(*CONTEXT_AGGREGATIONS),
 }
 
 SAC_RULES: dict[str, Rule] = {

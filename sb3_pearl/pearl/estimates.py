@@ -1,7 +1,8 @@
 """The meta-test z estimates PEARL offers (:meth:`sb3_pearl.PEARL.infer_z_estimates`) and the default one.
 
 - ``"mean"``: the mean of the per-transition factors' means (the paper's formula);
-- ``"product"``: the product-of-Gaussians posterior's mean, the z the networks are trained on;
+- ``"product"``: the product-of-Gaussians posterior's mean, the z the networks are trained on (with the
+  set encoder of ``policy_kwargs.context_aggregation: mean_pool``: its posterior's mean);
 - ``"sample"``: one draw from that posterior;
 - ``"online"``: oyster's protocol, z redrawn from the posterior so far after each exploration episode.
 """

@@ -732,6 +732,11 @@ class PEARL(OffPolicyAlgorithm):
             raise ValueError(f"Unknown posterior {unknown or estimates!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
+        if "mean" in estimates and self.encoder.aggregation != "product":
+            raise ValueError(
+                f"The 'mean' estimate averages per-transition factors, which an encoder with "
+                f"context_aggregation={self.encoder.aggregation!r} does not have; use product, sample or online."
+            )
         check_for_correct_spaces(env, self.observation_space, self.action_space)
         self.policy.set_training_mode(False)
         found: dict[str, th.Tensor] = {}
@@ -739,13 +744,16 @@ class PEARL(OffPolicyAlgorithm):
             shared = [estimate for estimate in estimates if estimate != "online"]
             if shared:
                 generators = self.env_generators(env.num_envs, seed)
-                means, variances = self.encoder.factors(self._explore(env, n_steps, seed, generators, online=False))
-                for estimate in shared:
-                    if estimate == "mean":
-                        found[estimate] = means.mean(dim=1)
-                    else:
-                        mean, variance = product_of_gaussians(means, variances, dim=1)
-                        found[estimate] = mean if estimate == "product" else self._sample(mean, variance, generators)
+                context = self._explore(env, n_steps, seed, generators, online=False)
+                if "mean" in shared:
+                    means, variances = self.encoder.factors(context)
+                    found["mean"] = means.mean(dim=1)
+                    mean, variance = product_of_gaussians(means, variances, dim=1)
+                else:
+                    mean, variance = self.encoder.posterior(context)
+                found["product"] = mean
+                if "sample" in shared:
+                    found["sample"] = self._sample(mean, variance, generators)
             if "online" in estimates:
                 generators = self.env_generators(env.num_envs, seed)
                 context = self._explore(env, n_steps, seed, generators, online=True)
@@ -838,8 +846,8 @@ class PEARL(OffPolicyAlgorithm):
         if shapes != their_shapes:
             raise ValueError(
                 f"The source's encoder has the parameter shapes {their_shapes}, this model's {shapes}: the "
-                "context (observation and action dims, use_next_obs_in_context), encoder_net_arch and "
-                "latent_dim must match."
+                "context (observation and action dims, use_next_obs_in_context), encoder_net_arch, context_aggregation "
+                "and latent_dim must match."
             )
         self.encoder.load_state_dict(theirs)
 

@@ -202,6 +202,11 @@ class ContextPolicy(BasePolicy):
         trained by the encoder's optimizer), or None for none; PEARL sets it when its
         ``reward_decoder_coef`` is above 0.
     :param n_rbf: the old name of ``transform_units`` (runs and saved models use it), or None.
+    :param context_aggregation: how the encoder turns a context into the posterior: ``"product"`` (PEARL's
+        product of per-transition Gaussian factors, the default) or ``"mean_pool"`` (a set encoder:
+        averaged transition embeddings, then a network; not in PEARL, see
+        :mod:`sb3_pearl.pearl.encoder`). ``"mean_pool"`` has no per-transition factors, so the paper's
+        ``"mean"`` meta-test estimate does not apply to it.
     """
 
     def __init__(
@@ -223,6 +228,7 @@ class ContextPolicy(BasePolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
         reward_decoder_net_arch: list[int] | None = None,
         n_rbf: int | None = None,
+        context_aggregation: str = "product",
     ):
         super().__init__(
             observation_space,
@@ -243,6 +249,7 @@ class ContextPolicy(BasePolicy):
                 "rbf_range": rbf_range,
                 "n_critics": n_critics,
                 "reward_decoder_net_arch": reward_decoder_net_arch,
+                "context_aggregation": context_aggregation,
             },
             {**CONTEXT_POLICY_RULES, "latent_dim": PEARL_RULES["latent_dim"]},
             source="policy_kwargs",
@@ -261,6 +268,7 @@ class ContextPolicy(BasePolicy):
         self.rbf_range = tuple(rbf_range)
         self.n_critics = n_critics
         self.reward_decoder_net_arch = None if reward_decoder_net_arch is None else list(reward_decoder_net_arch)
+        self.context_aggregation = context_aggregation
         self.obs_dim = int(np.prod(observation_space.shape))
         self.action_dim = int(np.prod(action_space.shape))
         self.register_buffer("z", th.zeros(latent_dim))
@@ -278,6 +286,7 @@ class ContextPolicy(BasePolicy):
             self.encoder_net_arch,
             self.activation_fn,
             reward_index=self.obs_dim + self.action_dim,
+            aggregation=self.context_aggregation,
         )
         self.actor = ContextActor(
             self.obs_dim, self.action_dim, copy.deepcopy(prototype), self.net_arch, self.activation_fn
@@ -319,6 +328,7 @@ class ContextPolicy(BasePolicy):
             rbf_range=self.rbf_range,
             n_critics=self.n_critics,
             reward_decoder_net_arch=self.reward_decoder_net_arch,
+            context_aggregation=self.context_aggregation,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
             lr_schedule=self._dummy_schedule,
