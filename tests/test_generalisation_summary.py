@@ -122,3 +122,30 @@ def test_another_task_family_is_a_changed_setting(tmp_path, monkeypatch):
     (cell,) = generalisation_summary.summarise(tmp_path, last=2)["cells"]
 
     assert cell["changed"] == {"env_kwargs": {"pan_step": 0.08}}
+
+
+def test_references_of_another_task_family_are_not_used(tmp_path, monkeypatch):
+    monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
+    grid, family = tmp_path / "family", {"env_kwargs": {"pan_step": 0.08}}
+    write_run(grid, "rbf_pearl", 1, [880, 880], overrides=family)
+    write_run(grid, "blind_sac", 1, [850, 850])  # the default family
+    write_run(grid, "oracle_sac", 1, [950, 950])
+    write_run(grid, "rbf_pearl", 2, [900, 900])
+
+    cells = {json.dumps(cell["changed"]): cell for cell in generalisation_summary.summarise(tmp_path, last=2)["cells"]}
+
+    assert "references" not in cells[json.dumps(family)]
+    assert cells["{}"]["references"]["blind"] == pytest.approx(850)
+
+
+def test_references_run_with_two_settings_at_one_budget_are_refused(tmp_path, monkeypatch):
+    """Pooling an oracle on 100 tasks with one on 400 would score the cell against neither."""
+    monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
+    grid = tmp_path / "budget"
+    write_run(grid, "rbf_pearl", 1, [880, 880])
+    write_run(grid, "blind_sac", 1, [850, 850])
+    write_run(grid, "oracle_sac", 1, [950, 950])
+    write_run(grid, "oracle_sac", 2, [970, 970], overrides={"n_train_tasks": 400})
+
+    with pytest.raises(SystemExit, match=r"oracle_sac references .* different settings"):
+        generalisation_summary.summarise(tmp_path, last=2)

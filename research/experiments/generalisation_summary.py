@@ -6,12 +6,12 @@ each z estimate it scored (``mean``, ``product``, ``sample``, ``online``). Runs 
 grid, env and the hyperparameters that differ from the cpu-scale file (``n_train_tasks: 400``, say);
 each cell's mean and std over seeds and the share of the task-blind-to-oracle gap it closes are printed as
 Markdown and written to ``--out`` as JSON. The references are scored the same way: a grid that changes the
-budget holds its own task-blind and oracle SAC runs at that budget (``blind_sac/``, ``oracle_sac/`` beside
-``rbf_pearl/``), whose mean over seeds it uses for each env and step budget (a cell uses them only where
-both were trained for as many steps as it was); other cells use
-``research/results/reproduction/table_last5.json``. The reference runs themselves are listed too, per
-grid, env, algorithm and changed setting (a grid may hold nothing but reference runs, as a check of how
-the references depend on a setting).
+budget or the task family holds its own task-blind and oracle SAC runs (``blind_sac/``, ``oracle_sac/``
+beside ``rbf_pearl/``); a cell uses their mean over seeds where both were trained for as many steps and on
+the same family (``env_kwargs``) as it was, and stops if one of them was run with two different settings
+there (rather than pool them); other cells use ``research/results/reproduction/table_last5.json``. The
+reference runs themselves are listed too, per grid, env, algorithm and changed setting (a grid may hold
+nothing but reference runs, as a check of how the references depend on a setting).
 
     python -m research.experiments.generalisation_summary [--root research/results/generalisation] [--last 5] \
         [--out FILE]
@@ -71,11 +71,35 @@ def run_scores(run_dir: pathlib.Path, algo: str, last: int) -> dict[str, dict[st
     return scores
 
 
+def matching_references(
+    reference_cells: list[dict[str, Any]], grid: str, env_id: str, n_timesteps: int, env_kwargs: Any
+) -> dict[str, list[float]]:
+    """The grid's own reference runs that a cell is measured against, ``{algo: [last-N score per seed]}``: the
+    same grid, env, step budget and task family (``env_kwargs``, ``None`` for the env's default).
+
+    :raises SystemExit: if an algorithm has runs with different settings among them, which would be pooled.
+    """
+    found: dict[str, list[dict[str, Any]]] = {}
+    for cell in reference_cells:
+        if (cell["grid"], cell["env_id"], cell["n_timesteps"]) == (grid, env_id, n_timesteps) and cell["changed"].get(
+            "env_kwargs"
+        ) == env_kwargs:
+            found.setdefault(cell["algo"], []).append(cell)
+    for algo, cells in found.items():
+        if len(cells) > 1:
+            settings = "; ".join(json.dumps(cell["changed"], sort_keys=True) for cell in cells)
+            raise SystemExit(
+                f"{grid}: the {algo} references of {env_id} at {n_timesteps} steps were run with different settings "
+                f"({settings}); keep one setting per grid, budget and family, or split the grid."
+            )
+    return {algo: list(cells[0]["seeds"].values()) for algo, cells in found.items()}
+
+
 def reference_levels(env_id: str, own: dict[str, list[float]]) -> tuple[float, float, str] | None:
     """The task-blind and oracle SACs' levels on ``env_id``, and where they come from (None if unknown).
 
-    :param own: the grid's own reference runs' last-N scores on ``env_id``, by algorithm; used when both
-        baselines are there (a grid at another budget), else the reproduction's ``table_last5.json``.
+    :param own: the grid's own reference runs' last-N scores that match the cell, by algorithm; used when
+        both baselines are there, else the reproduction's ``table_last5.json``.
     """
     if all(own.get(algo) for algo in REFERENCE_ALGOS):
         blind, oracle = (float(np.mean(own[algo])) for algo in REFERENCE_ALGOS)
@@ -94,27 +118,41 @@ def reference_levels(env_id: str, own: dict[str, list[float]]) -> tuple[float, f
 def summarise(root: pathlib.Path, last: int) -> dict[str, Any]:
     """Every run's scores, every cell's mean, std and gap closed, and the reference runs' cells, by grid."""
     runs, cells, budgets = [], {}, {}
-    # (grid, env, steps) -> {algo: [last-N scores]}; (grid, env, algo, changed) -> {seed: last-N score}.
-    references: dict[tuple[str, str, int], dict[str, list[float]]] = {}
-    reference_cells: dict[tuple[str, str, str, str], dict[int, float]] = {}
+    # (grid, env, algo, changed) -> the step budget and {seed: last-N score} of a grid's own reference runs.
+    references: dict[tuple[str, str, str, str], dict[str, Any]] = {}
     for config_file in sorted(root.glob("*/*/*/config.yml")):
         run_dir = config_file.parent
         algo, env_id, seed, n_timesteps, changed = configuration(run_dir)
         grid = run_dir.parents[1].name
         if algo in REFERENCE_ALGOS:
             score = float(load_evaluations(run_dir, algo).returns[-last:].mean())
-            references.setdefault((grid, env_id, n_timesteps), {}).setdefault(algo, []).append(score)
-            reference_cells.setdefault((grid, env_id, algo, json.dumps(changed, sort_keys=True)), {})[seed] = score
+            key = (grid, env_id, algo, json.dumps(changed, sort_keys=True))
+            references.setdefault(key, {"n_timesteps": n_timesteps, "seeds": {}})["seeds"][seed] = score
             continue
         scores = run_scores(run_dir, algo, last)
         runs.append({"grid": grid, "run": str(run_dir), "env_id": env_id, "seed": seed, "changed": changed, **scores})
         key = (grid, env_id, json.dumps(changed, sort_keys=True))
         cells.setdefault(key, []).append(scores)
         budgets[key] = n_timesteps
+    reference_cells = [
+        {
+            "grid": grid,
+            "env_id": env_id,
+            "algo": algo,
+            "changed": json.loads(changed),
+            "n_timesteps": found["n_timesteps"],
+            "n_seeds": len(found["seeds"]),
+            "seeds": {str(seed): value for seed, value in sorted(found["seeds"].items())},
+            "mean": float(np.mean(list(found["seeds"].values()))),
+            "std": float(np.std(list(found["seeds"].values()))),
+        }
+        for (grid, env_id, algo, changed), found in sorted(references.items())
+    ]
     summary = []
     for key, members in sorted(cells.items()):
         grid, env_id, changed = key
-        levels = reference_levels(env_id, references.get((grid, env_id, budgets[key]), {}))
+        own = matching_references(reference_cells, grid, env_id, budgets[key], json.loads(changed).get("env_kwargs"))
+        levels = reference_levels(env_id, own)
         row: dict[str, Any] = {"grid": grid, "env_id": env_id, "changed": json.loads(changed), "n_seeds": len(members)}
         if levels is not None:
             row["references"] = {"blind": levels[0], "oracle": levels[1], "source": levels[2]}
@@ -128,25 +166,12 @@ def summarise(root: pathlib.Path, last: int) -> dict[str, Any]:
                 blind, oracle, _ = levels
                 row[estimate]["gap_closed"] = (mean - blind) / (oracle - blind)
         summary.append(row)
-    reference_summary = [
-        {
-            "grid": grid,
-            "env_id": env_id,
-            "algo": algo,
-            "changed": json.loads(changed),
-            "n_seeds": len(by_seed),
-            "seeds": {str(seed): value for seed, value in sorted(by_seed.items())},
-            "mean": float(np.mean(list(by_seed.values()))),
-            "std": float(np.std(list(by_seed.values()))),
-        }
-        for (grid, env_id, algo, changed), by_seed in sorted(reference_cells.items())
-    ]
     return {
         "last": last,
         "default_references": str(REFERENCES),
         "runs": runs,
         "cells": summary,
-        "reference_cells": reference_summary,
+        "reference_cells": reference_cells,
     }
 
 
