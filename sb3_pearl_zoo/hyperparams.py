@@ -14,6 +14,7 @@ that names the allowed keys, and so is an unknown scale.
 
 from __future__ import annotations
 
+import argparse
 import copy
 import pathlib
 from collections.abc import Iterable, Mapping
@@ -81,6 +82,20 @@ def resolve_entry(content: Mapping[str, Any], env_id: str, scale: str, source: s
         if scale == "paper":
             resolved = merge(resolved, paper_layer)
     return resolved
+
+
+def add_overrides_argument(parser: argparse.ArgumentParser) -> None:
+    """``-params KEY:VALUE ...``, the overrides option of train.py and sweep.py; it may be repeated (its items
+    add up), and :func:`parse_overrides` refuses a key given twice."""
+    parser.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY:VALUE",
+        help="overrides (the option may be repeated; each key once)",
+    )
 
 
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:

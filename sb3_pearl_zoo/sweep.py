@@ -39,7 +39,14 @@ from sb3_pearl_zoo.experiment import (
     run,
     run_or_continue,
 )
-from sb3_pearl_zoo.hyperparams import SCALES, ConfigError, parse_grid, parse_overrides, set_dotted
+from sb3_pearl_zoo.hyperparams import (
+    SCALES,
+    ConfigError,
+    add_overrides_argument,
+    parse_grid,
+    parse_overrides,
+    set_dotted,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,15 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-f", "--log-folder", default="logs", help="folder of the run folders (default logs)")
     parser.add_argument("--scale", default="cpu", help=f"hyperparameter scale: {', '.join(SCALES)} (default cpu)")
     parser.add_argument("-n", "--n-timesteps", type=int, help="override n_timesteps of every run")
-    parser.add_argument(
-        "-params",
-        "--hyperparams",
-        nargs="+",
-        action="extend",
-        default=[],
-        metavar="KEY:VALUE",
-        help="overrides (the option may be repeated; each key once)",
-    )
+    add_overrides_argument(parser)
     parser.add_argument(
         "--grid",
         nargs="+",

@@ -20,7 +20,7 @@ import torch as th
 from sb3_pearl.common.tasks import TaskProtocolError
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.experiment import ALGORITHMS, DEVICES, read_config, resolve_config, resume, run
-from sb3_pearl_zoo.hyperparams import SCALES, ConfigError, parse_overrides
+from sb3_pearl_zoo.hyperparams import SCALES, ConfigError, add_overrides_argument, parse_overrides
 from sb3_pearl_zoo.registry import ALGOS, ALIASES
 
 
@@ -61,15 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ESTIMATE",
         help="PEARL: further meta-test z estimates scored on the same exploration (saved as task_returns_<estimate>)",
     )
-    parser.add_argument(
-        "-params",
-        "--hyperparams",
-        nargs="+",
-        action="extend",
-        default=[],
-        metavar="KEY:VALUE",
-        help="overrides (the option may be repeated; each key once)",
-    )
+    add_overrides_argument(parser)
     parser.add_argument("-c", "--conf-file", help="hyperparameter file instead of hyperparams/<algo>.yml")
     parser.add_argument(
         "--precision", choices=["fp32", "bf16"], help="PEARL: precision of the gradient steps (the YAML key precision)"

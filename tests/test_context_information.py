@@ -72,12 +72,18 @@ def trained_runs(tmp_path_factory):
     return folder / "rbf_pearl" / "SocialRL-PointRobot-v0_1", folder / "oracle_sac" / "SocialRL-PointRobot-v0_1"
 
 
-def test_a_replay_reproduces_the_exploration_and_matches_its_own_task(trained_runs):
+@pytest.fixture(scope="module")
+def exploration(trained_runs):
+    """``(config, model, test tasks, the meta-test's exploration of them)`` of the tiny RBF-PEARL run."""
     run_dir, _ = trained_runs
     config = read_config(run_dir)
     model = PEARL.load(run_dir / "model.zip", env=config.make_env(), device="cpu")
     tasks = list(model.test_tasks)
-    explored = explore(model, config.make_env, tasks, 20, "product")
+    return config, model, tasks, explore(model, config.make_env, tasks, 20, "product")
+
+
+def test_a_replay_reproduces_the_exploration_and_matches_its_own_task(exploration):
+    config, model, tasks, explored = exploration
     assert explored["actions"].shape == (2, 20, 2) and explored["rewards"].shape == (2, 20)
 
     env = config.make_env()
@@ -88,12 +94,8 @@ def test_a_replay_reproduces_the_exploration_and_matches_its_own_task(trained_ru
     assert best_matches(explored["rewards"][1:], found[None]).tolist() == [1]
 
 
-def test_a_replay_that_does_not_reproduce_the_exploration_stops(trained_runs):
-    run_dir, _ = trained_runs
-    config = read_config(run_dir)
-    model = PEARL.load(run_dir / "model.zip", env=config.make_env(), device="cpu")
-    tasks = list(model.test_tasks)
-    explored = explore(model, config.make_env, tasks, 20, "product")
+def test_a_replay_that_does_not_reproduce_the_exploration_stops(exploration):
+    config, _, tasks, explored = exploration
     env = config.make_env()
     with pytest.raises(SystemExit, match="does not reproduce its rewards"):
         candidate_rewards(env, tasks, tasks[0], EVAL_SEED + 1, explored["actions"][0], explored["rewards"][0])

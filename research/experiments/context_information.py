@@ -43,7 +43,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
-from research.experiments.run_arguments import add_run_folder_arguments
+from research.experiments.run_arguments import add_run_folder_arguments, load_final_model, run_header
 from research.experiments.task_inference import episode_return
 from research.experiments.z_probe import TARGETS, describe, r_squared
 from sb3_pearl import PEARL
@@ -216,9 +216,7 @@ def evaluate_run(
     posterior: str = "product",
 ) -> dict[str, Any]:
     """The three guesses of every test task, their description R^2 and (with an oracle) their returns."""
-    config = read_config(run_dir)
-    env = config.make_env()
-    model = PEARL.load(run_dir / "model.zip", env=env, device="cpu", safe=not trusted)
+    config, env, model = load_final_model(run_dir, trusted)
     train_tasks, test_tasks = list(model.train_tasks), list(model.test_tasks)
     explored = explore(model, config.make_env, test_tasks, config.n_explore_steps, posterior)
     actions, rewards = explored["actions"], explored["rewards"]
@@ -236,10 +234,7 @@ def evaluate_run(
     }
     errors = ((candidates - explored["rewards"][:, None, :]) ** 2).sum(axis=-1)
     result: dict[str, Any] = {
-        "algo": config.algo,
-        "env_id": config.env_id,
-        "seed": config.seed,
-        "posterior": posterior,
+        **run_header(config, posterior),
         "target": target,
         "n_train_tasks": len(train_tasks),
         "n_test_tasks": len(test_tasks),

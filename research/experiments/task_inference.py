@@ -28,9 +28,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from research.experiments.run_arguments import add_run_folder_arguments
+from research.experiments.run_arguments import add_run_folder_arguments, load_final_model, run_header
 from sb3_pearl import PEARL
-from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
+from sb3_pearl_zoo.experiment import EVAL_SEED
 
 Z_CHOICES = ("own", "other", "prior_mean")
 
@@ -70,12 +70,11 @@ def nearest_distance_ratio(train_z: np.ndarray, test_z: np.ndarray) -> float:
 
 def evaluate_run(run_dir: pathlib.Path, n_tasks: int, posterior: str, trusted: bool = False) -> dict[str, Any]:
     """The three returns on training and test tasks, and the z distance ratio, for one run folder."""
-    config = read_config(run_dir)
-    model = PEARL.load(run_dir / "model.zip", env=config.make_env(), device="cpu", safe=not trusted)
+    config, _, model = load_final_model(run_dir, trusted)
     vec_env = DummyVecEnv([lambda: Monitor(config.make_env())])
     train = task_set_returns(model, vec_env, list(model.train_tasks[:n_tasks]), config.n_explore_steps, posterior)
     test = task_set_returns(model, vec_env, list(model.test_tasks[:n_tasks]), config.n_explore_steps, posterior)
-    result: dict[str, Any] = {"algo": config.algo, "env_id": config.env_id, "seed": config.seed, "posterior": posterior}
+    result: dict[str, Any] = run_header(config, posterior)
     for name, task_set in (("train", train), ("test", test)):
         for choice in Z_CHOICES:
             values = task_set["returns"][choice]

@@ -43,9 +43,9 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from envs.racer import MAX_TORUS_DISTANCE
-from research.experiments.run_arguments import add_run_folder_arguments
+from research.experiments.run_arguments import add_run_folder_arguments, load_final_model, run_header
 from sb3_pearl import PEARL
-from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
+from sb3_pearl_zoo.experiment import EVAL_SEED
 
 PROBES = ("ridge", "knn")
 TARGETS = ("encoding", "racer_reward_curves")
@@ -182,9 +182,7 @@ def evaluate_run(
     target: str = "encoding",
 ) -> dict[str, Any]:
     """z on training and test tasks, the probes' held-out R^2 on each and the re-identification rates."""
-    config = read_config(run_dir)
-    env = config.make_env()
-    model = PEARL.load(run_dir / "model.zip", env=env, device="cpu", safe=not trusted)
+    config, env, model = load_final_model(run_dir, trusted)
     train_tasks, test_tasks = list(model.train_tasks[:n_train_tasks]), list(model.test_tasks)
     if len(train_tasks) <= folds:
         raise SystemExit(f"--n-train-tasks must exceed --folds ({folds}); the run has {len(train_tasks)} to use.")
@@ -198,10 +196,7 @@ def evaluate_run(
     again_train = adapt(train_tasks, EVAL_SEED + SECOND_SEED_OFFSET)
     again_test = adapt(test_tasks, EVAL_SEED + SECOND_SEED_OFFSET)
     return {
-        "algo": config.algo,
-        "env_id": config.env_id,
-        "seed": config.seed,
-        "posterior": posterior,
+        **run_header(config, posterior),
         "target": target,
         "n_train_tasks": len(train_tasks),
         "n_test_tasks": len(test_tasks),
