@@ -571,7 +571,10 @@ def test_table_and_curves_score_the_success_rate_where_runs_recorded_it(tmp_path
         np.savez(run_dir / "evaluations.npz", **arrays)
     table = plots.final_table(tmp_path, [reach], reps=50, score="success")
     assert "| RBF-PEARL | 0.50 ± 0.25" in table.replace("**", "")
-    assert "100" in plots.final_table(tmp_path, [reach], reps=50)  # the return, as before
+    assert "Final meta-test success rate" in table  # the caption names what the cells hold
+    assert "last 2 meta-test success rates" in plots.final_table(tmp_path, [reach], reps=50, score="success", last=2)
+    returns = plots.final_table(tmp_path, [reach], reps=50)
+    assert "100" in returns and "Final meta-test return" in returns  # the return, as before
     figure = plots.curves_figure(tmp_path, reach, score="success")
     assert figure.axes[0].get_ylabel() == "meta-test success rate"
     plain = write_run(tmp_path / "plain", "rbf_pearl", reach, 1, np.zeros((3, N_TASKS)), META_STEPS)

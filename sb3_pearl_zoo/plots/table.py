@@ -222,10 +222,12 @@ def final_table(
     lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
     for algo in rows:
         lines.append(f"| {algo_name(algo)} | {' | '.join(cells[env_id].get(algo, 'n/a') for env_id in env_ids)} |")
+    measure = "success rate" if score == "success" else "return"
     scored = (
-        "Final meta-test return (mean over the test tasks)"
+        f"Final meta-test {measure} (mean over the test tasks)"
         if last == 1
-        else f"Mean of each run's last {last} meta-test returns (SAC-200: its one evaluation; mean over the test tasks)"
+        else f"Mean of each run's last {last} meta-test {measure}s (SAC-200: its one evaluation; mean over the "
+        "test tasks)"
     )
     lines += [
         "",
