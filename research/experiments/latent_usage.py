@@ -1,0 +1,86 @@
+"""How many of z's dimensions carry information at the end of meta-training: the KL per latent dimension.
+
+PEARL logs, per iteration, the KL of the training contexts' posteriors to the prior and their variance, per
+latent dimension (``train/kl_dim_<d>``, ``train/posterior_var_dim_<d>``, means over the iteration's gradient
+steps and tasks). A dimension whose KL stays near 0 nats (variance near the prior's 1) carries nothing about
+the task: the information bottleneck (``kl_lambda``) has collapsed it. This script reads those columns from
+every run folder's ``progress.csv`` (exported run folders suffice; no model is loaded) and reports, per run,
+the mean over its last ``--last`` logged iterations: each dimension's KL and variance, the KL summed over
+dimensions (nats about the task that z can carry per context), and how many dimensions are used (KL above
+``--min-kl`` nats).
+
+    python -m research.experiments.latent_usage RUN_DIR [RUN_DIR ...] [--last 5] [--min-kl 1.0] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import re
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+KL_COLUMN = re.compile(r"^train/kl_dim_(\d+)$")
+
+
+def latent_usage(run_dir: pathlib.Path, last: int, min_kl: float) -> dict[str, Any]:
+    """One run's per-dimension KL and posterior variance (means over its last ``last`` logged iterations)."""
+    progress = pd.read_csv(run_dir / "progress.csv")
+    dims = sorted(int(match.group(1)) for column in progress.columns if (match := KL_COLUMN.match(column)))
+    if not dims:
+        raise SystemExit(
+            f"{run_dir / 'progress.csv'} logs no train/kl_dim_<d>: not a PEARL run, or one that never trained."
+        )
+    kl_columns = [f"train/kl_dim_{dim}" for dim in dims]
+    variance_columns = [f"train/posterior_var_dim_{dim}" for dim in dims]
+    logged = progress[kl_columns + variance_columns].dropna()
+    if logged.empty:
+        raise SystemExit(f"{run_dir / 'progress.csv'} has no row with every latent dimension's KL and variance.")
+    tail = logged.iloc[-last:]
+    kl = tail[kl_columns].to_numpy().mean(axis=0)
+    variance = tail[variance_columns].to_numpy().mean(axis=0)
+    config = yaml.safe_load((run_dir / "config.yml").read_text()) if (run_dir / "config.yml").is_file() else {}
+    return {
+        "algo": config.get("algo"),
+        "env_id": config.get("env_id"),
+        "seed": config.get("seed"),
+        "kl_lambda": config.get("hyperparams", {}).get("kl_lambda"),
+        "iterations_averaged": len(tail),
+        "kl_per_dim": kl.round(4).tolist(),
+        "variance_per_dim": variance.round(5).tolist(),
+        "kl_total": float(kl.sum()),
+        "dims_used": int((kl > min_kl).sum()),
+        "latent_dim": len(dims),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
+    parser.add_argument("--last", type=int, default=5, help="logged iterations to average at the end (default 5)")
+    parser.add_argument("--min-kl", type=float, default=1.0, help="nats above which a dimension counts as used")
+    parser.add_argument("--out", type=pathlib.Path, help="JSON file to write")
+    args = parser.parse_args()
+    if args.last < 1:
+        parser.error(f"--last must be >= 1, got {args.last}.")
+    results = {str(run_dir): latent_usage(run_dir, args.last, args.min_kl) for run_dir in args.run_dirs}
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"| run | kl_lambda | KL per dimension (nats) | posterior variance | KL total | dims above {args.min_kl} |")
+    print("|---|---|---|---|---|---|")
+    for run_dir, result in results.items():
+        kl = " / ".join(f"{value:.2f}" for value in result["kl_per_dim"])
+        variance = " / ".join(f"{value:.3f}" for value in result["variance_per_dim"])
+        print(
+            f"| {run_dir} | {result['kl_lambda']} | {kl} | {variance} | {np.round(result['kl_total'], 1)} "
+            f"| {result['dims_used']} of {result['latent_dim']} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

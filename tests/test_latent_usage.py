@@ -1,0 +1,57 @@
+"""latent_usage: the per-dimension KL and variance at the end of a run's progress.csv."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from research.experiments.latent_usage import latent_usage
+
+
+def write_progress(run_dir, rows: list[dict]) -> None:
+    run_dir.mkdir(parents=True)
+    pd.DataFrame(rows).to_csv(run_dir / "progress.csv", index=False)
+    (run_dir / "config.yml").write_text(
+        yaml.safe_dump({"algo": "rbf_pearl", "seed": 3, "hyperparams": {"kl_lambda": 0.01}})
+    )
+
+
+def test_the_last_iterations_are_averaged_and_collapsed_dimensions_counted(tmp_path):
+    rows = [
+        {
+            "train/kl_dim_0": 9.0,
+            "train/kl_dim_1": 9.0,
+            "train/posterior_var_dim_0": 0.5,
+            "train/posterior_var_dim_1": 0.5,
+        },
+        {"eval/mean_reward": 1.0},  # a meta-test row without training columns
+        {
+            "train/kl_dim_0": 4.0,
+            "train/kl_dim_1": 0.2,
+            "train/posterior_var_dim_0": 0.01,
+            "train/posterior_var_dim_1": 0.8,
+        },
+        {
+            "train/kl_dim_0": 6.0,
+            "train/kl_dim_1": 0.4,
+            "train/posterior_var_dim_0": 0.03,
+            "train/posterior_var_dim_1": 0.6,
+        },
+    ]
+    write_progress(tmp_path / "run", rows)
+
+    result = latent_usage(tmp_path / "run", last=2, min_kl=1.0)
+
+    np.testing.assert_allclose(result["kl_per_dim"], [5.0, 0.3])
+    np.testing.assert_allclose(result["variance_per_dim"], [0.02, 0.7])
+    assert result["kl_total"] == pytest.approx(5.3)
+    assert (result["dims_used"], result["latent_dim"], result["iterations_averaged"]) == (1, 2, 2)
+    assert (result["seed"], result["kl_lambda"]) == (3, 0.01)
+
+
+def test_a_run_without_kl_columns_is_refused(tmp_path):
+    write_progress(tmp_path / "sac", [{"eval/mean_reward": 1.0}])
+    with pytest.raises(SystemExit, match="logs no train/kl_dim"):
+        latent_usage(tmp_path / "sac", last=5, min_kl=1.0)
