@@ -149,3 +149,13 @@ def test_references_run_with_two_settings_at_one_budget_are_refused(tmp_path, mo
 
     with pytest.raises(SystemExit, match=r"oracle_sac references .* different settings"):
         generalisation_summary.summarise(tmp_path, last=2)
+
+
+def test_a_changed_policy_argument_is_named_alone(tmp_path, monkeypatch):
+    monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
+    change = {"policy_kwargs": {"context_aggregation": "mean_pool"}}
+    write_run(tmp_path / "set_encoder", "rbf_pearl", 1, [800, 820], overrides=change)
+
+    (cell,) = generalisation_summary.summarise(tmp_path, last=2)["cells"]
+
+    assert cell["changed"] == {"policy_kwargs.context_aggregation": "mean_pool"}

@@ -48,11 +48,15 @@ def configuration(run_dir: pathlib.Path) -> tuple[str, str, int, int, dict[str, 
     config = yaml.safe_load((run_dir / "config.yml").read_text())
     default = resolve_config(config["algo"], config["env_id"])
     changed = {key: config[key] for key in RUN_SETTINGS if key in config and getattr(default, key) != config[key]}
-    changed.update(
-        (key, value)
-        for key, value in config["hyperparams"].items()
-        if key not in NOT_THE_CONFIGURATION and default.hyperparams.get(key, value) != value
-    )
+    for key, value in config["hyperparams"].items():
+        if key in NOT_THE_CONFIGURATION:
+            continue
+        before = default.hyperparams.get(key, value)
+        if isinstance(value, dict) and isinstance(before, dict):
+            # A mapping (policy_kwargs) names only its keys that changed, as policy_kwargs.<key>.
+            changed.update((f"{key}.{inner}", item) for inner, item in value.items() if before.get(inner) != item)
+        elif before != value:
+            changed[key] = value
     return config["algo"], config["env_id"], int(config["seed"]), int(config["n_timesteps"]), changed
 
 
