@@ -184,6 +184,13 @@ TINY_ARGS = {
 }
 
 
+def replace_params(params: list[str], replacements: list[str]) -> list[str]:
+    """``-params`` items with ``replacements`` in place of the items of the same keys (train.py refuses a key
+    given twice)."""
+    replaced = {item.partition(":")[0] for item in replacements}
+    return [item for item in params if item.partition(":")[0] not in replaced] + list(replacements)
+
+
 def train_cli(log_folder: pathlib.Path, algo: str, *extra: str) -> int:
     """train.py's main() in-process (its exit status) on the point robot with a tiny configuration.
 
@@ -194,8 +201,7 @@ def train_cli(log_folder: pathlib.Path, algo: str, *extra: str) -> int:
     if "-params" in extra:
         at = extra.index("-params")
         extra, extra_params = extra[:at], list(extra[at + 1 :])
-    replaced = {item.partition(":")[0] for item in extra_params}
-    params = [item for item in params if item.partition(":")[0] not in replaced] + extra_params
+    params = replace_params(params, extra_params)
     argv = ["--algo", algo, "--env", POINT_ROBOT, "-f", str(log_folder), "-v", "0", *cli_args, *extra]
     return train.main([*argv, "-params", *params])
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch as th
 import yaml
-from conftest import TINY_ARGS, TINY_SAC, CrashAfterIteration, tiny_config, train_cli
+from conftest import TINY_ARGS, TINY_SAC, CrashAfterIteration, replace_params, tiny_config, train_cli
 from stable_baselines3 import SAC
 
 # train.py lives at the repository root, which pytest makes importable (setup.cfg: pythonpath = .).
@@ -112,11 +112,9 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
         (source / "model.zip").unlink()
         extra = []
     cli_args, params = TINY_ARGS[algo]
-    replaced = {item.partition(":")[0] for item in extra}
-    params = [item for item in params if item.partition(":")[0] not in replaced]
     argv = ["--algo", algo, "--env", ENV_ID, "-f", str(tmp_path / "frozen"), "-v", "0", *cli_args]
     with pytest.raises(SystemExit) as error:
-        train.main([*argv, "--frozen-encoder", str(source), "-params", *params, *extra])
+        train.main([*argv, "--frozen-encoder", str(source), "-params", *replace_params(params, extra)])
     assert error.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "frozen").exists()
 

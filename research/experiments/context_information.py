@@ -50,6 +50,7 @@ from sb3_pearl import PEARL
 from sb3_pearl.common.task_wrappers import TaskEncodingWrapper
 from sb3_pearl.common.tasks import held_out_task_set
 from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
+from sb3_pearl_zoo.multitask_sac import split_multitask
 
 GUESSES = ("matched", "nearest", "random")
 RANDOM_GUESS_SEED = 12345
@@ -171,10 +172,9 @@ def check_same_test_tasks(env: gym.Env, oracle_dir: pathlib.Path, test_tasks: li
     config = read_config(oracle_dir)
     if not config.algo.startswith("oracle"):
         raise SystemExit(f"--oracle needs an oracle SAC run folder, got a {config.algo} run ({oracle_dir}).")
+    _, task_set = split_multitask(config.hyperparams)  # the oracle's task-set keys, its defaults filled in
     oracle_env = config.make_env()
-    tasks = held_out_task_set(
-        oracle_env, config.hyperparams.get("n_test_tasks", 20), config.hyperparams.get("task_seed", 0)
-    )
+    tasks = held_out_task_set(oracle_env, task_set["n_test_tasks"], task_set["task_seed"])
     oracle_env.close()
     encode = env.unwrapped.encode_task
     if len(tasks) != len(test_tasks) or not all(

@@ -20,7 +20,6 @@ import pathlib
 import re
 from typing import Any
 
-import numpy as np
 import pandas as pd
 import yaml
 
@@ -77,7 +76,7 @@ def main() -> None:
         kl = " / ".join(f"{value:.2f}" for value in result["kl_per_dim"])
         variance = " / ".join(f"{value:.3f}" for value in result["variance_per_dim"])
         print(
-            f"| {run_dir} | {result['kl_lambda']} | {kl} | {variance} | {np.round(result['kl_total'], 1)} "
+            f"| {run_dir} | {result['kl_lambda']} | {kl} | {variance} | {result['kl_total']:.1f} "
             f"| {result['dims_used']} of {result['latent_dim']} |"
         )
 
