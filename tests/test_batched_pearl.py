@@ -110,6 +110,26 @@ def test_infer_z_leaves_the_global_random_state_and_the_policys_z_alone(trained_
     assert th.equal(trained_model.policy.z, th.ones(2))
 
 
+def test_explore_context_is_the_context_infer_z_reads_its_posterior_from(trained_model):
+    vec_env = make_vec_env(ENV_ID, n_envs=2)
+    for index, task in enumerate(trained_model.test_tasks[:2]):
+        vec_env.env_method("set_task", task, indices=[index])
+    context = trained_model.explore_context(vec_env, n_steps=15, seed=3)
+    assert context.shape == (2, 15, trained_model.context_dim)
+    z = trained_model.infer_z(vec_env, n_steps=15, posterior="product", seed=3)
+    th.testing.assert_close(trained_model.encoder.posterior(context)[0], z)
+    # The reward column is the env's reward of the transition (point robot: minus the distance of the next
+    # position, the next row's observation, to the goal).
+    obs_dim = trained_model.observation_space.shape[0]
+    reward_index = obs_dim + trained_model.action_space.shape[0]
+    next_positions = context[:, 1:, :obs_dim].numpy()
+    goals = np.stack([np.asarray(task, dtype=np.float32) for task in trained_model.test_tasks[:2]])
+    expected = -np.linalg.norm(next_positions - goals[:, None, :], axis=-1)
+    np.testing.assert_allclose(context[:, :-1, reward_index].numpy(), expected, rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="n_steps must be >= 1"):
+        trained_model.explore_context(vec_env, n_steps=0)
+
+
 def test_adapt_refuses_a_vec_env_of_several_envs(trained_model):
     with pytest.raises(ValueError, match="infer_z"):
         trained_model.adapt(make_vec_env(ENV_ID, n_envs=2))

@@ -730,15 +730,12 @@ class PEARL(OffPolicyAlgorithm):
         unknown = [estimate for estimate in estimates if estimate not in POSTERIOR_ESTIMATES]
         if unknown or not estimates:
             raise ValueError(f"Unknown posterior {unknown or estimates!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
-        if n_steps < 1:
-            raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
         if "mean" in estimates and self.encoder.aggregation != "product":
             raise ValueError(
                 f"The 'mean' estimate averages per-transition factors, which an encoder with "
                 f"context_aggregation={self.encoder.aggregation!r} does not have; use product, sample or online."
             )
-        check_for_correct_spaces(env, self.observation_space, self.action_space)
-        self.policy.set_training_mode(False)
+        self._prepare_meta_test(env, n_steps)
         found: dict[str, th.Tensor] = {}
         with th.no_grad():
             shared = [estimate for estimate in estimates if estimate != "online"]
@@ -759,6 +756,27 @@ class PEARL(OffPolicyAlgorithm):
                 context = self._explore(env, n_steps, seed, generators, online=True)
                 found["online"] = self._sample(*self.encoder.posterior(context), generators)
         return {estimate: found[estimate] for estimate in estimates}
+
+    def explore_context(self, env: VecEnv, n_steps: int = 200, seed: int | None = None) -> th.Tensor:
+        """The context that the meta-test's exploration collects in every sub-env, ``[num_envs, n_steps,
+        context_dim]``: the transitions from which :meth:`infer_z`'s ``mean``, ``product`` and ``sample``
+        estimates are read (each row ``(s, a, r[, s'])``, the action scaled to [-1, 1], the reward raw).
+
+        z is drawn from the prior at every episode start. With ``seed``, sub-env ``j`` is reset with ``seed + j``
+        and explores with noise from a generator seeded ``seed + j``, as in :meth:`infer_z`, so that the
+        context is the one the same call to :meth:`infer_z` explores. Useful to inspect or reuse what a
+        posterior was computed from (``self.encoder.posterior(context)``).
+        """
+        self._prepare_meta_test(env, n_steps)
+        with th.no_grad():
+            return self._explore(env, n_steps, seed, self.env_generators(env.num_envs, seed), online=False)
+
+    def _prepare_meta_test(self, env: VecEnv, n_steps: int) -> None:
+        """Checks a meta-test's env and length, and puts the networks in evaluation mode."""
+        if n_steps < 1:
+            raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
+        check_for_correct_spaces(env, self.observation_space, self.action_space)
+        self.policy.set_training_mode(False)
 
     def _explore(
         self, env: VecEnv, n_steps: int, seed: int | None, generators: list[th.Generator] | None, online: bool

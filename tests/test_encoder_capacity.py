@@ -1,0 +1,83 @@
+"""The encoder-capacity probe: a reward model that learns a task from its context, its scores and a run's
+end-to-end evaluation."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import POINT_ROBOT, train_cli
+
+from research.experiments.encoder_capacity import (
+    Explorations,
+    RewardModel,
+    evaluate_run,
+    pooled_r_squared,
+    score,
+    train_reward_model,
+)
+from sb3_pearl.pearl.encoder import ContextEncoder
+
+
+def linear_family(weights: np.ndarray, n_transitions: int, seed: int) -> Explorations:
+    """Transitions (s, r) with r = w * s, one weight w per task, s uniform in [-1, 1]."""
+    states = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(len(weights), n_transitions))
+    contexts = th.as_tensor(np.stack([states, weights[:, None] * states], axis=-1), dtype=th.float32)
+    return Explorations(contexts, np.zeros((len(weights), n_transitions, 0)), reward_index=1)
+
+
+def weights(n_tasks: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, size=n_tasks)
+
+
+def test_pooled_r_squared_is_one_for_the_truth_and_zero_for_the_mean():
+    truth = np.array([[1.0, 2.0], [3.0, 6.0]])
+    assert pooled_r_squared(truth, truth) == pytest.approx(1.0)
+    assert pooled_r_squared(truth, np.full_like(truth, truth.mean())) == pytest.approx(0.0)
+
+
+def test_a_trained_encoder_infers_held_out_tasks_that_a_blind_decoder_cannot():
+    """Each task's sign and slope show only in its rewards: the blind decoder predicts about 0 everywhere."""
+    train = linear_family(weights(60, seed=0), 40, seed=1)
+    test_weights = weights(15, seed=2)
+    test_context, test_query = linear_family(test_weights, 40, seed=3), linear_family(test_weights, 40, seed=4)
+    scores = {}
+    for name, encoder in {"blind": None, "encoder": ContextEncoder(2, 1, [32, 32], reward_index=1)}.items():
+        th.manual_seed(0)
+        model = RewardModel(encoder, input_dim=1, latent_dim=1, decoder_arch=[32, 32])
+        train_reward_model(model, train, 1500, 8, 16, 32, 0.01, 3e-3, np.random.default_rng(0))
+        scores[name] = score(model, test_context, test_query)
+    assert scores["blind"] < 0.1
+    assert scores["encoder"] > 0.8
+
+
+def test_a_frozen_encoder_stays_as_it_was_while_its_decoder_learns():
+    encoder = ContextEncoder(2, 1, [8], reward_index=1).requires_grad_(False)
+    before = copy.deepcopy(encoder.state_dict())
+    model = RewardModel(encoder, input_dim=1, latent_dim=1, decoder_arch=[8])
+    decoder_before = copy.deepcopy(model.decoder.state_dict())
+    losses = train_reward_model(
+        model, linear_family(weights(10, seed=0), 20, seed=1), 20, 4, 8, 8, 0.01, 1e-2, np.random.default_rng(0)
+    )
+    assert len(losses) == 20
+    assert all(th.equal(before[key], value) for key, value in encoder.state_dict().items())
+    assert not all(th.equal(decoder_before[key], value) for key, value in model.decoder.state_dict().items())
+
+
+def test_a_run_gets_every_variant_scored_against_the_blind_floor(tmp_path):
+    assert train_cli(tmp_path, "rbf_pearl") == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+
+    result = evaluate_run(run_dir, trusted=False, latent_dims=[1, 2], aggregations=["product", "mean_pool"], steps=5)
+
+    assert result["env_id"] == POINT_ROBOT and result["n_test_tasks"] == 2
+    expected = {"blind", "pearl", "matched"} | {
+        f"supervised_{aggregation}_latent{size}" for aggregation in ("product", "mean_pool") for size in (1, 2)
+    }
+    assert set(result["variants"]) == expected
+    assert result["variants"]["blind"]["test_share"] == pytest.approx(0.0)
+    for name, entry in result["variants"].items():
+        assert np.isfinite(entry["test_r_squared"]) and entry["test_r_squared"] <= 1.0
+        assert ("train_r_squared" in entry) == (name != "matched")
