@@ -8,24 +8,35 @@ trains on the exploration of a finished PEARL run folder, with the RL left out, 
 how well it predicts a held-out task's rewards:
 
 - ``blind``: a reward decoder on (s, a[, s']) alone, the floor: what the states tell without the task;
+- ``oracle``: the decoder told the task's description (``encode_task``), the ceiling of what a decoder of
+  this size predicts from a perfect z;
 - ``pearl``: the run's own encoder, frozen, with a decoder trained on its z: how much of the reward function
   PEARL's z holds;
 - ``supervised``: an encoder of the run's form (architecture, latent size, aggregation; or the sizes and
-  aggregations asked for), trained from scratch with the decoder, by the reward error and the run's KL
-  weight: what the form can learn when the loss asks for the task;
+  aggregations asked for), trained from scratch with the decoder, by the reward error and a KL penalty:
+  what the form can learn when the loss asks for the task;
 - ``matched``: no network: the rewards of the training task whose rewards fit the context best (the reward
   lookup of ``context_information``), on the query transitions.
 
 Data: the run's final model explores every task as in the meta-test (z from the prior, the run's exploration
 length). Each training task is explored ``--train-rollouts`` times (the networks' training pool) and once
 more (its held-out query); each test task from the meta-test's own start (its context: exactly what the
-meta-test sees) and once from another start (its query). Score: R^2 of the predicted rewards on the query
+meta-test sees) and once from another start (its query). The last tenth of the training tasks stay out of
+the pool: every network is scored on them as it trains and kept at its best (early stopping, the test tasks
+untouched). Score: R^2 of the predicted rewards on the query
 transitions, pooled over tasks, z read from the whole context (the posterior mean), and the share of the gap
-from ``blind`` to a perfect prediction it closes. ``matched`` needs dynamics that do not depend on the task
-(checked, as in ``context_information``).
+from ``blind`` to a perfect prediction it closes; with the nats the posterior carries (its KL to the prior).
+``matched`` needs dynamics that do not depend on the task (checked, as in ``context_information``).
+
+The loss is the squared error of rewards divided by the training pool's standard deviation (a fraction of
+the reward variance) plus ``--kl-weight`` times the KL in nats, averaged over the meta-batch's tasks. PEARL's
+own weight (``kl_lambda`` 0.01 on the KL summed over the 8 tasks of a meta-batch) balances the critic's Bellman
+error; against a reward error of the racer's scale it collapsed every posterior to the prior (a first version
+of this probe: the supervised encoder stayed at the blind floor on the training tasks too), so the probe's
+weight is its own.
 
     python -m research.experiments.encoder_capacity RUN_DIR [RUN_DIR ...] --out FILE [--trusted] \
-        [--latent-dims 3 8] [--aggregations product mean_pool] [--steps 5000]
+        [--latent-dims 3 8] [--aggregations product mean_pool] [--steps 5000] [--kl-weight 0.01]
 """
 
 from __future__ import annotations
@@ -34,7 +45,7 @@ import argparse
 import copy
 import json
 import pathlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,15 +67,19 @@ TRAIN_POOL_SEED = 100_000
 TRAIN_QUERY_SEED = 200_000
 TEST_QUERY_SEED = 300_000
 EXPLORATION_CHUNK = 50  # tasks explored side by side
+# The kinds of variant; ``blind`` is always scored: it is every share's floor.
+VARIANT_KINDS = ("blind", "oracle", "pearl", "supervised", "matched")
 
 
 @dataclass
 class Explorations:
-    """Contexts ``[tasks, transitions, context_dim]`` of one task set, and what the columns are."""
+    """Contexts ``[tasks, transitions, context_dim]`` of one task set, what the columns are, and each task's
+    description (``codes [tasks, code_dim]``: the oracle's encoding, standardised on the training tasks)."""
 
     contexts: th.Tensor
     actions: np.ndarray  # the env's (unscaled) actions, [tasks, transitions, action_dim]
     reward_index: int
+    codes: th.Tensor
 
     def inputs(self) -> th.Tensor:
         """(s, a[, s']): the context without its reward column, the decoder's input."""
@@ -73,8 +88,13 @@ class Explorations:
     def rewards(self) -> th.Tensor:
         return self.contexts[..., self.reward_index]
 
+    def subset(self, tasks: slice) -> Explorations:
+        return Explorations(self.contexts[tasks], self.actions[tasks], self.reward_index, self.codes[tasks])
 
-def explore_tasks(model: PEARL, make_env: Callable[[], gym.Env], tasks: list, n_steps: int, seed: int) -> Explorations:
+
+def explore_tasks(
+    model: PEARL, make_env: Callable[[], gym.Env], tasks: list, n_steps: int, seed: int, codes: th.Tensor
+) -> Explorations:
     """The meta-test's exploration of every task, task ``i`` from the start state of ``seed + i``."""
     chunks, actions = [], []
     for start in range(0, len(tasks), EXPLORATION_CHUNK):
@@ -88,31 +108,69 @@ def explore_tasks(model: PEARL, make_env: Callable[[], gym.Env], tasks: list, n_
         scaled = context[..., model.policy.obs_dim : model.policy.obs_dim + model.policy.action_dim].numpy()
         actions.append(model.policy.unscale_action(scaled))
     reward_index = model.policy.obs_dim + model.policy.action_dim
-    return Explorations(th.cat(chunks), np.concatenate(actions), reward_index)
+    return Explorations(th.cat(chunks), np.concatenate(actions), reward_index, codes)
+
+
+def standardised_codes(env: gym.Env, train_tasks: list, test_tasks: list) -> tuple[th.Tensor, th.Tensor]:
+    """Every task's ``encode_task``, standardised by the training tasks' mean and spread (constant entries
+    kept at 0)."""
+    train = np.stack([np.asarray(env.unwrapped.encode_task(task), dtype=np.float64) for task in train_tasks])
+    test = np.stack([np.asarray(env.unwrapped.encode_task(task), dtype=np.float64) for task in test_tasks])
+    mean, std = train.mean(axis=0), train.std(axis=0)
+    std = np.where(std > 1e-8, std, 1.0)
+    return (th.as_tensor((train - mean) / std, dtype=th.float32), th.as_tensor((test - mean) / std, dtype=th.float32))
 
 
 class RewardModel(th.nn.Module):
-    """A reward decoder on (s, a[, s']) and z, with z from an encoder of the context (None: z = 0)."""
+    """A reward decoder on (s, a[, s']) and z, where z comes from an encoder of the context, is the task's
+    own description (``told_task``: the decoder's ceiling), or is 0 (no encoder: the floor).
 
-    def __init__(self, encoder: ContextEncoder | None, input_dim: int, latent_dim: int, decoder_arch: list[int]):
+    The decoder's output is in units of ``reward_unit`` (the training pool's reward standard deviation, set
+    by :func:`train_reward_model`), so that its error is a fraction of the reward variance whatever the
+    family's reward scale."""
+
+    def __init__(
+        self,
+        encoder: ContextEncoder | None,
+        input_dim: int,
+        latent_dim: int,
+        decoder_arch: list[int],
+        told_task: bool = False,
+    ):
         super().__init__()
+        if told_task and encoder is not None:
+            raise ValueError("A reward model told the task has no encoder.")
         self.encoder = encoder
+        self.told_task = told_task
         self.latent_dim = latent_dim
         self.decoder = RewardDecoder(input_dim, latent_dim, decoder_arch, th.nn.ReLU)
+        self.reward_unit = 1.0
 
-    def z(self, context: th.Tensor, sample: bool) -> tuple[th.Tensor, th.Tensor]:
-        """z ``[tasks, latent_dim]`` of contexts ``[tasks, transitions, context_dim]`` (a reparameterised draw
-        or the posterior mean) and the KL of its posterior to the prior, summed over dimensions, per task."""
+    def z(self, context: th.Tensor, codes: th.Tensor, sample: bool) -> tuple[th.Tensor, th.Tensor]:
+        """z ``[tasks, latent_dim]`` for contexts ``[tasks, transitions, context_dim]`` of tasks described by
+        ``codes`` (a reparameterised draw from the posterior, or its mean), and the KL of that posterior to
+        the prior, summed over dimensions, per task (0 without an encoder)."""
         if self.encoder is None:
-            zeros = th.zeros(len(context), self.latent_dim)
-            return zeros, zeros.sum(dim=-1)
+            z = codes if self.told_task else th.zeros(len(context), self.latent_dim)
+            return z, th.zeros(len(context))
         mean, variance = self.encoder.posterior(context)
         kl = kl_to_standard_normal(mean, variance).sum(dim=-1)
         return (mean + variance.sqrt() * th.randn_like(mean) if sample else mean), kl
 
     def predict(self, z: th.Tensor, inputs: th.Tensor) -> th.Tensor:
-        """Rewards ``[tasks, transitions]`` of inputs ``[tasks, transitions, input_dim]`` under each task's z."""
+        """Rewards ``[tasks, transitions]`` (in ``reward_unit``) of inputs ``[tasks, transitions, input_dim]``
+        under each task's z."""
         return self.decoder(inputs, z[:, None, :]).squeeze(-1)
+
+
+@dataclass
+class TrainingRecord:
+    """The reward error of every step, and the step whose networks were kept (the last, or the best on the
+    validation tasks) with their validation R^2."""
+
+    errors: list[float]
+    kept_step: int
+    validation_r_squared: float | None = None
 
 
 def train_reward_model(
@@ -125,28 +183,40 @@ def train_reward_model(
     kl_weight: float,
     learning_rate: float,
     generator: np.random.Generator,
-) -> list[float]:
+    validation: tuple[Explorations, Explorations] | None = None,
+    eval_every: int = 500,
+) -> TrainingRecord:
     """Fits the decoder (and an encoder that has trainable parameters) on the training tasks' pool: each step
     draws ``meta_batch_size`` tasks, a context and a query of each task's transitions, and minimises the
-    query's reward error plus ``kl_weight`` times the posterior's KL (summed over tasks, as PEARL does).
-    Returns the reward error of every step."""
+    query's reward error (in the pool's reward standard deviations) plus ``kl_weight`` times the posterior's
+    KL, both averaged over the tasks. With ``validation`` (contexts and queries of tasks outside the pool),
+    the networks are scored every ``eval_every`` steps and the best are kept (early stopping)."""
     parameters = [parameter for parameter in reward_model.parameters() if parameter.requires_grad]
     optimizer = th.optim.Adam(parameters, lr=learning_rate)
-    inputs, rewards = pool.inputs(), pool.rewards()
+    reward_model.reward_unit = max(float(pool.rewards().std()), 1e-8)
+    inputs, rewards = pool.inputs(), pool.rewards() / reward_model.reward_unit
     n_tasks, n_transitions = rewards.shape
-    losses = []
-    for _ in range(steps):
+    record = TrainingRecord(errors=[], kept_step=steps)
+    best_state = None
+    for step in range(1, steps + 1):
         tasks = generator.choice(n_tasks, size=min(meta_batch_size, n_tasks), replace=False)[:, None]
         context = pool.contexts[tasks, generator.integers(n_transitions, size=(len(tasks), context_size))]
         query = generator.integers(n_transitions, size=(len(tasks), query_size))
-        z, kl = reward_model.z(context, sample=True)
+        z, kl = reward_model.z(context, pool.codes[tasks[:, 0]], sample=True)
         error = F.mse_loss(reward_model.predict(z, inputs[tasks, query]), rewards[tasks, query])
-        loss = error + kl_weight * kl.sum()
+        loss = error + kl_weight * kl.mean()
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(error.item())
-    return losses
+        record.errors.append(error.item())
+        if validation is not None and (step % eval_every == 0 or step == steps):
+            r_squared, _ = score(reward_model, *validation)
+            if record.validation_r_squared is None or r_squared > record.validation_r_squared:
+                record.validation_r_squared, record.kept_step = r_squared, step
+                best_state = copy.deepcopy(reward_model.state_dict())
+    if best_state is not None:
+        reward_model.load_state_dict(best_state)
+    return record
 
 
 def pooled_r_squared(truth: np.ndarray, predicted: np.ndarray) -> float:
@@ -154,12 +224,13 @@ def pooled_r_squared(truth: np.ndarray, predicted: np.ndarray) -> float:
     return float(1.0 - ((truth - predicted) ** 2).sum() / max(((truth - truth.mean()) ** 2).sum(), 1e-12))
 
 
-def score(reward_model: RewardModel, contexts: Explorations, queries: Explorations) -> float:
-    """R^2 of the rewards predicted on each task's query transitions, z the posterior mean of its context."""
+def score(reward_model: RewardModel, contexts: Explorations, queries: Explorations) -> tuple[float, float]:
+    """``(R^2, nats)``: R^2 of the rewards predicted on each task's query transitions, z the posterior mean
+    of its context, and the mean KL of those posteriors to the prior."""
     with th.no_grad():
-        z, _ = reward_model.z(contexts.contexts, sample=False)
-        predicted = reward_model.predict(z, queries.inputs()).numpy()
-    return pooled_r_squared(queries.rewards().numpy(), predicted)
+        z, kl = reward_model.z(contexts.contexts, contexts.codes, sample=False)
+        predicted = reward_model.predict(z, queries.inputs()).numpy() * reward_model.reward_unit
+    return pooled_r_squared(queries.rewards().numpy(), predicted), float(kl.mean())
 
 
 def matched_rewards(
@@ -201,38 +272,56 @@ def evaluate_run(
     decoder_arch: tuple[int, ...] = (128, 128),
     query_size: int = 128,
     seed: int = 0,
-    matched: bool = True,
+    kinds: Sequence[str] = VARIANT_KINDS,
+    kl_weight: float = 0.01,
+    learning_rate: float = 1e-3,
 ) -> dict[str, Any]:
-    """Every variant's reward R^2 on the test tasks' (and the training tasks' held-out) query transitions."""
+    """Every variant's reward R^2 on the test tasks' (and the training tasks' held-out) query transitions,
+    for the variants of ``kinds`` (and ``blind``)."""
+    unknown = sorted(set(kinds) - set(VARIANT_KINDS))
+    if unknown:
+        raise ValueError(f"Unknown variant kinds {unknown}; allowed: {', '.join(VARIANT_KINDS)}.")
     config, env, model = load_final_model(run_dir, trusted)
     train_tasks, test_tasks = list(model.train_tasks), list(model.test_tasks)
+    train_codes, test_codes = standardised_codes(env, train_tasks, test_tasks)
     n_steps = config.n_explore_steps
-    pool_parts = [
-        explore_tasks(model, config.make_env, train_tasks, n_steps, TRAIN_POOL_SEED + rollout * len(train_tasks))
-        for rollout in range(train_rollouts)
+
+    def explore(tasks: list, seed: int, codes: th.Tensor) -> Explorations:
+        return explore_tasks(model, config.make_env, tasks, n_steps, seed, codes)
+
+    rollouts = [
+        explore(train_tasks, TRAIN_POOL_SEED + k * len(train_tasks), train_codes) for k in range(train_rollouts)
     ]
-    pool = Explorations(
-        th.cat([part.contexts for part in pool_parts], dim=1),
-        np.concatenate([part.actions for part in pool_parts], axis=1),
-        pool_parts[0].reward_index,
+    everything = Explorations(
+        th.cat([rollout.contexts for rollout in rollouts], dim=1),
+        np.concatenate([rollout.actions for rollout in rollouts], axis=1),
+        rollouts[0].reward_index,
+        train_codes,
     )
-    train_query = explore_tasks(model, config.make_env, train_tasks, n_steps, TRAIN_QUERY_SEED)
-    test_context = explore_tasks(model, config.make_env, test_tasks, n_steps, EVAL_SEED)
-    test_query = explore_tasks(model, config.make_env, test_tasks, n_steps, TEST_QUERY_SEED)
-    # The training tasks are scored from their first pool rollout: a context the networks trained on.
-    train_context = pool_parts[0]
+    train_query = explore(train_tasks, TRAIN_QUERY_SEED, train_codes)
+    test_context = explore(test_tasks, EVAL_SEED, test_codes)
+    test_query = explore(test_tasks, TEST_QUERY_SEED, test_codes)
+    # The last tenth of the training tasks stay out of the pool: the networks are kept at their best on them.
+    n_validation = max(1, len(train_tasks) // 10)
+    fit, held = slice(0, len(train_tasks) - n_validation), slice(len(train_tasks) - n_validation, None)
+    pool = everything.subset(fit)
+    validation = (rollouts[0].subset(held), train_query.subset(held))
+    # The pool's tasks are scored from their first rollout: a context the networks trained on.
+    seen = (rollouts[0].subset(fit), train_query.subset(fit))
 
     template = model.encoder
     encoder_arch = [layer.out_features for layer in template.net if isinstance(layer, th.nn.Linear)][:-1]
     if template.head is not None:  # mean_pool: the embedding layer is the last of net
         encoder_arch = [layer.out_features for layer in template.net if isinstance(layer, th.nn.Linear)]
     input_dim = pool.inputs().shape[-1]
-    frozen = copy.deepcopy(template).requires_grad_(False)
-    variants: dict[str, RewardModel] = {
-        "blind": RewardModel(None, input_dim, 1, list(decoder_arch)),
-        "pearl": RewardModel(frozen, input_dim, template.latent_dim, list(decoder_arch)),
-    }
-    for latent_dim in latent_dims or [template.latent_dim]:
+    variants: dict[str, RewardModel] = {"blind": RewardModel(None, input_dim, 1, list(decoder_arch))}
+    if "oracle" in kinds:
+        variants["oracle"] = RewardModel(None, input_dim, train_codes.shape[1], list(decoder_arch), told_task=True)
+    if "pearl" in kinds:
+        frozen = copy.deepcopy(template).requires_grad_(False)
+        variants["pearl"] = RewardModel(frozen, input_dim, template.latent_dim, list(decoder_arch))
+    supervised_sizes = (latent_dims or [template.latent_dim]) if "supervised" in kinds else []
+    for latent_dim in supervised_sizes:
         for aggregation in aggregations or [template.aggregation]:
             encoder = fresh_encoder(template, latent_dim, aggregation, encoder_arch)
             variants[f"supervised_{aggregation}_latent{latent_dim}"] = RewardModel(
@@ -241,23 +330,29 @@ def evaluate_run(
     results: dict[str, Any] = {}
     for name, reward_model in variants.items():
         th.manual_seed(seed)
-        losses = train_reward_model(
+        record = train_reward_model(
             reward_model,
             pool,
             steps,
             model.meta_batch_size,
             model.context_batch_size,
             query_size,
-            model.kl_lambda,
-            model.learning_rate if isinstance(model.learning_rate, float) else 3e-4,
+            kl_weight,
+            learning_rate,
             np.random.default_rng(seed),
+            validation=validation,
         )
+        test_r_squared, test_nats = score(reward_model, test_context, test_query)
+        train_r_squared, train_nats = score(reward_model, *seen)
         results[name] = {
-            "test_r_squared": score(reward_model, test_context, test_query),
-            "train_r_squared": score(reward_model, train_context, train_query),
-            "final_train_error": float(np.mean(losses[-100:])),
+            "test_r_squared": test_r_squared,
+            "train_r_squared": train_r_squared,
+            "validation_r_squared": record.validation_r_squared,
+            "kept_step": record.kept_step,
+            "test_nats": test_nats,
+            "train_nats": train_nats,
         }
-    if matched:
+    if "matched" in kinds:
         found = matched_rewards(env, train_tasks, test_tasks, test_context, test_query)
         results["matched"] = {"test_r_squared": pooled_r_squared(test_query.rewards().numpy(), found)}
     floor = results["blind"]["test_r_squared"]
@@ -267,12 +362,14 @@ def evaluate_run(
     return {
         **run_header(config, "product"),
         "n_train_tasks": len(train_tasks),
+        "n_validation_tasks": n_validation,
         "n_test_tasks": len(test_tasks),
         "n_explore_steps": n_steps,
         "train_rollouts": train_rollouts,
         "steps": steps,
         "decoder_arch": list(decoder_arch),
-        "kl_weight": model.kl_lambda,
+        "kl_weight": kl_weight,
+        "learning_rate": learning_rate,
         "variants": results,
     }
 
@@ -286,8 +383,12 @@ def main() -> None:
     parser.add_argument("--aggregations", nargs="+", choices=CONTEXT_AGGREGATIONS, help="and their aggregation")
     parser.add_argument("--steps", type=int, default=5000, help="gradient steps per variant")
     parser.add_argument("--train-rollouts", type=int, default=2, help="explorations per training task")
+    parser.add_argument("--kl-weight", type=float, default=0.01, help="KL penalty per task, in nats")
+    parser.add_argument("--learning-rate", type=float, default=1e-3, help="Adam's step size")
     parser.add_argument("--seed", type=int, default=0, help="the networks' initialisation and batches")
-    parser.add_argument("--no-matched", action="store_true", help="skip the reward lookup (replays)")
+    parser.add_argument(
+        "--variants", nargs="+", choices=VARIANT_KINDS, default=list(VARIANT_KINDS), help="what to score (all)"
+    )
     args = parser.parse_args()
     if args.steps < 1 or args.train_rollouts < 1:
         parser.error("--steps and --train-rollouts must be >= 1")
@@ -300,18 +401,23 @@ def main() -> None:
             args.steps,
             args.train_rollouts,
             seed=args.seed,
-            matched=not args.no_matched,
+            kinds=args.variants,
+            kl_weight=args.kl_weight,
+            learning_rate=args.learning_rate,
         )
         for run_dir in args.run_dirs
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print("| run | variant | test R^2 | share of blind -> perfect | training tasks' R^2 |")
-    print("|---|---|---|---|---|")
+    print("| run | variant | test R^2 | share of blind -> perfect | nats (test) | training tasks' R^2 |")
+    print("|---|---|---|---|---|---|")
     for run_dir, result in results.items():
         for name, entry in result["variants"].items():
             train = f"{entry['train_r_squared']:.3f}" if "train_r_squared" in entry else ""
-            print(f"| {run_dir} | {name} | {entry['test_r_squared']:.3f} | {entry['test_share']:.0%} | {train} |")
+            nats = f"{entry['test_nats']:.1f}" if "test_nats" in entry else ""
+            print(
+                f"| {run_dir} | {name} | {entry['test_r_squared']:.3f} | {entry['test_share']:.0%} | {nats} | {train} |"
+            )
 
 
 if __name__ == "__main__":
