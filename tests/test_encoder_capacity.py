@@ -66,6 +66,14 @@ def test_early_stopping_keeps_the_networks_of_the_best_validation_score():
     )
     assert record.kept_step in (20, 40, 60, 80, 95)
     assert score(model, *validation)[0] == pytest.approx(record.validation_r_squared)
+
+    th.manual_seed(0)
+    model = RewardModel(ContextEncoder(2, 1, [8], reward_index=1), input_dim=1, latent_dim=1, decoder_arch=[8])
+    stopped = train_reward_model(
+        model, pool, 10_000, 4, 8, 8, 0.01, 1e-2, np.random.default_rng(0), validation, eval_every=5, patience=3
+    )
+    # Training stops at the third score after the best that is not better.
+    assert len(stopped.errors) == stopped.kept_step + 3 * 5 < 10_000
     with pytest.raises(ValueError, match="told the task has no encoder"):
         RewardModel(ContextEncoder(2, 1, [8]), input_dim=1, latent_dim=1, decoder_arch=[8], told_task=True)
 

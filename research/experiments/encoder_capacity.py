@@ -22,8 +22,9 @@ Data: the run's final model explores every task as in the meta-test (z from the 
 length). Each training task is explored ``--train-rollouts`` times (the networks' training pool) and once
 more (its held-out query); each test task from the meta-test's own start (its context: exactly what the
 meta-test sees) and once from another start (its query). The last tenth of the training tasks stay out of
-the pool: every network is scored on them as it trains and kept at its best (early stopping, the test tasks
-untouched). Score: R^2 of the predicted rewards on the query
+the pool: every network is scored on them every 500 steps, kept at its best, and stopped after 10 scores
+without a better one (early stopping, the test tasks untouched), within ``--steps`` (40,000 by default: the
+gradient steps of PEARL's encoder in a cpu-scale run). Score: R^2 of the predicted rewards on the query
 transitions, pooled over tasks, z read from the whole context (the posterior mean), and the share of the gap
 from ``blind`` to a perfect prediction it closes; with the nats the posterior carries (its KL to the prior).
 ``matched`` needs dynamics that do not depend on the task (checked, as in ``context_information``).
@@ -36,7 +37,7 @@ of this probe: the supervised encoder stayed at the blind floor on the training 
 weight is its own.
 
     python -m research.experiments.encoder_capacity RUN_DIR [RUN_DIR ...] --out FILE [--trusted] \
-        [--latent-dims 3 8] [--aggregations product mean_pool] [--steps 5000] [--kl-weight 0.01]
+        [--latent-dims 3 8] [--aggregations product mean_pool] [--steps 40000] [--kl-weight 0.01]
 """
 
 from __future__ import annotations
@@ -165,8 +166,8 @@ class RewardModel(th.nn.Module):
 
 @dataclass
 class TrainingRecord:
-    """The reward error of every step, and the step whose networks were kept (the last, or the best on the
-    validation tasks) with their validation R^2."""
+    """The reward error of every step taken, and the step whose networks were kept (the last, or the best on
+    the validation tasks) with their validation R^2."""
 
     errors: list[float]
     kept_step: int
@@ -185,12 +186,14 @@ def train_reward_model(
     generator: np.random.Generator,
     validation: tuple[Explorations, Explorations] | None = None,
     eval_every: int = 500,
+    patience: int = 10,
 ) -> TrainingRecord:
     """Fits the decoder (and an encoder that has trainable parameters) on the training tasks' pool: each step
     draws ``meta_batch_size`` tasks, a context and a query of each task's transitions, and minimises the
     query's reward error (in the pool's reward standard deviations) plus ``kl_weight`` times the posterior's
     KL, both averaged over the tasks. With ``validation`` (contexts and queries of tasks outside the pool),
-    the networks are scored every ``eval_every`` steps and the best are kept (early stopping)."""
+    the networks are scored every ``eval_every`` steps, the best are kept, and training stops after
+    ``patience`` scores without a better one (early stopping)."""
     parameters = [parameter for parameter in reward_model.parameters() if parameter.requires_grad]
     optimizer = th.optim.Adam(parameters, lr=learning_rate)
     reward_model.reward_unit = max(float(pool.rewards().std()), 1e-8)
@@ -198,6 +201,7 @@ def train_reward_model(
     n_tasks, n_transitions = rewards.shape
     record = TrainingRecord(errors=[], kept_step=steps)
     best_state = None
+    since_best = 0
     for step in range(1, steps + 1):
         tasks = generator.choice(n_tasks, size=min(meta_batch_size, n_tasks), replace=False)[:, None]
         context = pool.contexts[tasks, generator.integers(n_transitions, size=(len(tasks), context_size))]
@@ -214,6 +218,11 @@ def train_reward_model(
             if record.validation_r_squared is None or r_squared > record.validation_r_squared:
                 record.validation_r_squared, record.kept_step = r_squared, step
                 best_state = copy.deepcopy(reward_model.state_dict())
+                since_best = 0
+            else:
+                since_best += 1
+                if since_best >= patience:
+                    break
     if best_state is not None:
         reward_model.load_state_dict(best_state)
     return record
@@ -267,7 +276,7 @@ def evaluate_run(
     trusted: bool,
     latent_dims: list[int] | None = None,
     aggregations: list[str] | None = None,
-    steps: int = 5000,
+    steps: int = 40_000,
     train_rollouts: int = 2,
     decoder_arch: tuple[int, ...] = (128, 128),
     query_size: int = 128,
@@ -381,7 +390,9 @@ def main() -> None:
     parser.add_argument("--trusted", action="store_true", help="load the run's own zips (unpickles them)")
     parser.add_argument("--latent-dims", type=int, nargs="+", help="supervised encoders' latent sizes (run's)")
     parser.add_argument("--aggregations", nargs="+", choices=CONTEXT_AGGREGATIONS, help="and their aggregation")
-    parser.add_argument("--steps", type=int, default=5000, help="gradient steps per variant")
+    parser.add_argument(
+        "--steps", type=int, default=40_000, help="most gradient steps per variant (PEARL's encoder: 40,000)"
+    )
     parser.add_argument("--train-rollouts", type=int, default=2, help="explorations per training task")
     parser.add_argument("--kl-weight", type=float, default=0.01, help="KL penalty per task, in nats")
     parser.add_argument("--learning-rate", type=float, default=1e-3, help="Adam's step size")
