@@ -22,8 +22,8 @@ Data: the run's final model explores every task as in the meta-test (z from the 
 length). Each training task is explored ``--train-rollouts`` times (the networks' training pool) and once
 more (its held-out query); each test task from the meta-test's own start (its context: exactly what the
 meta-test sees) and once from another start (its query). The last tenth of the training tasks stay out of
-the pool: every network is scored on them every 500 steps, kept at its best, and stopped after 10 scores
-without a better one (early stopping, the test tasks untouched), within ``--steps`` (40,000 by default: the
+the pool: every network is scored on them every 500 steps, kept at its best, and stopped after ``--patience``
+(10) scores without a better one (early stopping, the test tasks untouched), within ``--steps`` (40,000 by default: the
 gradient steps of PEARL's encoder in a cpu-scale run). Score: R^2 of the predicted rewards on the query
 transitions, pooled over tasks, z read from the whole context (the posterior mean), and the share of the gap
 from ``blind`` to a perfect prediction it closes; with the nats the posterior carries (its KL to the prior).
@@ -284,6 +284,7 @@ def evaluate_run(
     kinds: Sequence[str] = VARIANT_KINDS,
     kl_weight: float = 0.01,
     learning_rate: float = 1e-3,
+    patience: int = 10,
 ) -> dict[str, Any]:
     """Every variant's reward R^2 on the test tasks' (and the training tasks' held-out) query transitions,
     for the variants of ``kinds`` (and ``blind``)."""
@@ -350,6 +351,7 @@ def evaluate_run(
             learning_rate,
             np.random.default_rng(seed),
             validation=validation,
+            patience=patience,
         )
         test_r_squared, test_nats = score(reward_model, test_context, test_query)
         train_r_squared, train_nats = score(reward_model, *seen)
@@ -379,6 +381,7 @@ def evaluate_run(
         "decoder_arch": list(decoder_arch),
         "kl_weight": kl_weight,
         "learning_rate": learning_rate,
+        "patience": patience,
         "variants": results,
     }
 
@@ -396,13 +399,16 @@ def main() -> None:
     parser.add_argument("--train-rollouts", type=int, default=2, help="explorations per training task")
     parser.add_argument("--kl-weight", type=float, default=0.01, help="KL penalty per task, in nats")
     parser.add_argument("--learning-rate", type=float, default=1e-3, help="Adam's step size")
+    parser.add_argument(
+        "--patience", type=int, default=10, help="validation scores (every 500 steps) without a better one to stop"
+    )
     parser.add_argument("--seed", type=int, default=0, help="the networks' initialisation and batches")
     parser.add_argument(
         "--variants", nargs="+", choices=VARIANT_KINDS, default=list(VARIANT_KINDS), help="what to score (all)"
     )
     args = parser.parse_args()
-    if args.steps < 1 or args.train_rollouts < 1:
-        parser.error("--steps and --train-rollouts must be >= 1")
+    if min(args.steps, args.train_rollouts, args.patience) < 1:
+        parser.error("--steps, --train-rollouts and --patience must be >= 1")
     results = {
         str(run_dir): evaluate_run(
             run_dir,
@@ -415,6 +421,7 @@ def main() -> None:
             kinds=args.variants,
             kl_weight=args.kl_weight,
             learning_rate=args.learning_rate,
+            patience=args.patience,
         )
         for run_dir in args.run_dirs
     }
