@@ -182,7 +182,7 @@ PEARLMujoco/AntGoal-v0:
     eval_freq: 10
 
 MetaWorldML1/reach-v3: &ml1
-  n_timesteps: 400000           # 27.7 CPU min in fp32 on the AMX Xeon (RBF-PEARL seed 0, plots compute); ~38-40 on the AMD EPYC (x 1.39-1.45, estimated)
+  n_timesteps: 400000           # 26.7 (25-28) CPU min in fp32 on the AMX Xeon (RBF-PEARL seeds 0-2, plots compute); ~37-41 on the AMD EPYC (x 1.39-1.45, estimated)
   latent_dim: 5
   n_train_tasks: 50             # ML1's 50 training goals; the test tasks come from its 50 held-out goals
   n_initial_steps: 500          # one 500-step episode per goal

@@ -262,10 +262,17 @@ def matched_rewards(
     return np.stack(found)
 
 
-def fresh_encoder(template: ContextEncoder, latent_dim: int, aggregation: str, net_arch: list[int]) -> ContextEncoder:
-    """An untrained encoder of ``template``'s input (and reward scale) with the given size and aggregation."""
+def fresh_encoder(model: PEARL, latent_dim: int, aggregation: str) -> ContextEncoder:
+    """An untrained encoder of ``model``'s input, layers, activation and reward scale, with the given latent
+    size and aggregation."""
+    template = model.encoder
     encoder = ContextEncoder(
-        template.context_dim, latent_dim, net_arch, reward_index=template.reward_index, aggregation=aggregation
+        template.context_dim,
+        latent_dim,
+        model.policy.encoder_net_arch,
+        model.policy.activation_fn,
+        reward_index=template.reward_index,
+        aggregation=aggregation,
     )
     encoder.set_reward_scale(template.reward_scale)
     return encoder
@@ -320,9 +327,6 @@ def evaluate_run(
     seen = (rollouts[0].subset(fit), train_query.subset(fit))
 
     template = model.encoder
-    encoder_arch = [layer.out_features for layer in template.net if isinstance(layer, th.nn.Linear)][:-1]
-    if template.head is not None:  # mean_pool: the embedding layer is the last of net
-        encoder_arch = [layer.out_features for layer in template.net if isinstance(layer, th.nn.Linear)]
     input_dim = pool.inputs().shape[-1]
     variants: dict[str, RewardModel] = {"blind": RewardModel(None, input_dim, 1, list(decoder_arch))}
     if "oracle" in kinds:
@@ -333,7 +337,7 @@ def evaluate_run(
     supervised_sizes = (latent_dims or [template.latent_dim]) if "supervised" in kinds else []
     for latent_dim in supervised_sizes:
         for aggregation in aggregations or [template.aggregation]:
-            encoder = fresh_encoder(template, latent_dim, aggregation, encoder_arch)
+            encoder = fresh_encoder(model, latent_dim, aggregation)
             variants[f"supervised_{aggregation}_latent{latent_dim}"] = RewardModel(
                 encoder, input_dim, latent_dim, list(decoder_arch)
             )
