@@ -16,7 +16,7 @@ default:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -0.5
-  n_train_tasks: 100
+  n_train_tasks: 400
   n_test_tasks: 20
   task_seed: 0
   meta_batch_size: 10
@@ -29,6 +29,7 @@ default:
   gamma: 0.99
   gae_lambda: 1.0
   paper:
+    n_train_tasks: 100
     policy_kwargs:
       net_arch: [100, 100]
       log_std_init: 0.0
@@ -55,7 +56,7 @@ SocialRL/Racer-v0:               # 200-step episodes
     n_inner_episodes: 10
 
 SocialRL/GazeControl-v0:         # 1000-step episodes: the inner step sees 1000 steps, the meta-test 200
-  n_timesteps: 150000
+  n_timesteps: 250000
   eval_freq: 1                   # 20,000 steps per iteration
   paper:
     n_timesteps: 1600000
@@ -63,7 +64,7 @@ SocialRL/GazeControl-v0:         # 1000-step episodes: the inner step sees 1000 
     n_inner_episodes: 10
 
 SocialRL/GazeControlNonLinear-v0:
-  n_timesteps: 150000
+  n_timesteps: 250000
   eval_freq: 1
   paper:
     n_timesteps: 1800000

@@ -12,13 +12,14 @@ default:
   policy: MlpPolicy
   policy_kwargs:
     net_arch: [128, 128, 128]
-  n_train_tasks: 100
+  n_train_tasks: 400
   n_test_tasks: 20
   task_seed: 0
   buffer_size: 250000           # every step of the longest cpu-scale budget
   batch_size: 256
   learning_rate: 0.0003
   paper:
+    n_train_tasks: 100
     policy_kwargs:
       net_arch: [300, 300, 300]
     buffer_size: 1000000
@@ -45,7 +46,7 @@ SocialRL/PointRobot-v0:
 SocialRL/Racer-v0:
   n_timesteps: 200000
   eval_freq: 10000              # PEARL: every 5 iterations of 5 x 400 steps
-  learning_starts: 40000        # PEARL: 100 tasks x 400
+  learning_starts: 40000        # PEARL: 400 tasks x 100
   train_freq: 4                 # PEARL: 500 gradient steps per 5 x 400 steps
   gradient_steps: 1
   paper:
@@ -56,9 +57,9 @@ SocialRL/Racer-v0:
     learning_starts: 200000
 
 SocialRL/GazeControl-v0:
-  n_timesteps: 150000
+  n_timesteps: 250000
   eval_freq: 15000              # PEARL: every 3 iterations of 5 x 1000 steps
-  learning_starts: 40000
+  learning_starts: 40000        # PEARL: 400 tasks x 100
   train_freq: 10                # PEARL: 500 gradient steps per 5 x 1000 steps
   gradient_steps: 1
   paper:
@@ -70,7 +71,7 @@ SocialRL/GazeControl-v0:
     buffer_size: 500000         # 996 features: 4 GB
 
 SocialRL/GazeControlNonLinear-v0:
-  n_timesteps: 150000
+  n_timesteps: 250000
   eval_freq: 15000
   learning_starts: 40000
   train_freq: 10
@@ -88,7 +89,7 @@ SocialRL/SocialNavigation-v0:
     observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 250000
   eval_freq: 7500               # PEARL: every 3 iterations of 5 x 500 steps
-  learning_starts: 50000        # PEARL: 100 tasks x 500
+  learning_starts: 50000        # PEARL: 400 tasks x 125
   train_freq: 5                 # PEARL: 500 gradient steps per 5 x 500 steps
   gradient_steps: 1
   paper:
@@ -102,6 +103,7 @@ SocialRL/SocialNavigation-v0:
 # PEARL's ratio of gradient steps to environment steps and its initial collection as learning_starts.
 PEARLMujoco/HalfCheetahVel-v0: &pearl_mujoco_100_tasks
   n_timesteps: 200000
+  n_train_tasks: 100             # PEARL's benchmark entries keep 100 tasks x 400
   eval_freq: 10000              # PEARL: every 5 iterations of 5 x 400 steps
   learning_starts: 40000        # PEARL: 100 tasks x 400
   train_freq: 4                 # PEARL: 500 gradient steps per 5 x 400 steps

@@ -11,7 +11,7 @@ default:
   policy_kwargs:
     lstm_hidden_size: 128
     net_arch: []
-  n_train_tasks: 100
+  n_train_tasks: 400
   n_test_tasks: 20
   task_seed: 0
   learning_rate: 0.0003
@@ -21,6 +21,7 @@ default:
   clip_range: 0.2
   ent_coef: 0.0
   paper:
+    n_train_tasks: 100
     policy_kwargs:
       lstm_hidden_size: 256
 
@@ -45,7 +46,7 @@ SocialRL/Racer-v0:               # a trial: 200 + 200 steps
     eval_freq: 25000
 
 SocialRL/GazeControl-v0:         # a trial: 200 + 1000 steps
-  n_timesteps: 150000
+  n_timesteps: 250000
   eval_freq: 15000
   n_steps: 12000
   batch_size: 3000
@@ -54,7 +55,7 @@ SocialRL/GazeControl-v0:         # a trial: 200 + 1000 steps
     eval_freq: 50000
 
 SocialRL/GazeControlNonLinear-v0:
-  n_timesteps: 150000
+  n_timesteps: 250000
   eval_freq: 15000
   n_steps: 12000
   batch_size: 3000

@@ -10,7 +10,7 @@ default:
     latent_transform: identity
     net_arch: [128, 128, 128]
     encoder_net_arch: [128, 128, 128]
-  n_train_tasks: 100            # 40 over-fit the racer: 66 on training tasks, random level (49) on test tasks
+  n_train_tasks: 400            # issue 19: 400 x 100 initial steps generalise better than 100 x 400 (research/results/generalisation)
   n_test_tasks: 20
   task_seed: 0
   buffer_size: 10000             # per task; a cpu-scale run collects far fewer steps per task
@@ -21,7 +21,7 @@ default:
   reward_scale: 5.0
   use_next_obs_in_context: true   # the paper's context is (s, a, r, s')
   learning_rate: 0.0003
-  n_initial_steps: 400
+  n_initial_steps: 100          # 40,000 initial steps, as 100 tasks x 400 were
   n_tasks_per_iteration: 5
   n_prior_steps: 200
   n_posterior_steps: 0
@@ -40,6 +40,7 @@ default:
     batch_size: 256
     context_batch_size: 100
     kl_lambda: 0.1
+    n_train_tasks: 100
     n_initial_steps: 2000
     n_prior_steps: 400
     n_extra_posterior_steps: 600
@@ -77,9 +78,10 @@ SocialRL/Racer-v0:
     eval_freq: 5
 
 SocialRL/GazeControl-v0:
-  n_timesteps: 150000
+  n_timesteps: 250000           # issue 19's budget grid: 817 at 150,000 -> 880 at 250,000 (400 tasks, last 5); ~28 CPU min on the AMX Xeon, ~40-41 on the EPYC (x 1.45, estimated)
   latent_dim: 3
-  n_initial_steps: 400          # 100 tasks x 1000 would spend 100,000 of the 150,000 steps before training
+  n_initial_steps: 100          # 400 tasks x 100 = 40,000 steps; a whole 1000-step episode each would spend 400,000
+  buffer_size: 3500             # per task: the initial 100 + 3 rounds of 1000 (a task is drawn 0.5 times on average)
   n_prior_steps: 400
   n_extra_posterior_steps: 600
   eval_freq: 3
@@ -90,9 +92,10 @@ SocialRL/GazeControl-v0:
     buffer_size: 20000           # 100 tasks x 20,000 x 996 features = 8 GB; a task collects about 18,000
 
 SocialRL/GazeControlNonLinear-v0:
-  n_timesteps: 150000
+  n_timesteps: 250000           # issue 19's budget grid: 817 at 150,000 -> 880 at 250,000 (400 tasks, last 5); ~28 CPU min on the AMX Xeon, ~40-41 on the EPYC (x 1.45, estimated)
   latent_dim: 3
-  n_initial_steps: 400          # 100 tasks x 1000 would spend 100,000 of the 150,000 steps before training
+  n_initial_steps: 100          # 400 tasks x 100 = 40,000 steps; a whole 1000-step episode each would spend 400,000
+  buffer_size: 3500             # per task: the initial 100 + 3 rounds of 1000 (a task is drawn 0.5 times on average)
   n_prior_steps: 400
   n_extra_posterior_steps: 600
   eval_freq: 3
@@ -107,7 +110,7 @@ SocialRL/SocialNavigation-v0:
     observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
   n_timesteps: 250000
   latent_dim: 5
-  n_initial_steps: 500
+  n_initial_steps: 125          # 400 tasks x 125 = 50,000, as 100 x 500 were
   n_prior_steps: 250
   n_extra_posterior_steps: 250
   eval_freq: 3
@@ -121,11 +124,15 @@ SocialRL/SocialNavigation-v0:
 # The standard meta-RL benchmarks (docs/benchmarks.md; pip install -e ".[mujoco]" / ".[metaworld]").
 # paper: the original PEARL code's configs/*.json for the MuJoCo families (500 iterations of 5 tasks); the
 # PEARL paper has no Meta-World experiment, so ML1's paper scale is default.paper with its 50 + 50 goals.
-# The cpu entries follow the racer's (the same 200-step horizon) with the original's latent size.
+# The cpu entries follow the racer's (the same 200-step horizon) with the original's latent size, on the
+# 100 tasks x 400 initial steps they were measured with (before issue 19 moved the default to 400 x 100).
 PEARLMujoco/HalfCheetahVel-v0:
   n_timesteps: 200000           # 18.5-18.6 CPU min in fp32 on the AMX Xeon (6 runs); ~26-27 on the AMD EPYC (its fp32 step costs 1.39-1.45 x; docs/benchmarks.md)
   latent_dim: 5
+  n_train_tasks: 100
+  n_initial_steps: 400
   paper:
+    n_initial_steps: 2000       # the env's cpu keys sit above default.paper
     n_timesteps: 2700000        # 100 x 2000 initial steps + 500 iterations x 5 x (400 + 600)
     n_test_tasks: 30
     context_batch_size: 100
@@ -169,7 +176,10 @@ PEARLMujoco/AntDir-v0:
 PEARLMujoco/AntGoal-v0:
   n_timesteps: 200000
   latent_dim: 5
+  n_train_tasks: 100
+  n_initial_steps: 400
   paper:
+    n_initial_steps: 2000       # the env's cpu keys sit above default.paper
     n_timesteps: 2800000        # 150 x 2000 initial + 500 iterations x 5 x (400 + 600)
     n_train_tasks: 150
     n_test_tasks: 30
