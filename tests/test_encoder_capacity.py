@@ -111,3 +111,10 @@ def test_a_run_gets_every_variant_scored_against_the_blind_floor(tmp_path):
     assert set(only_pearl["variants"]) == {"blind", "pearl"}
     with pytest.raises(ValueError, match="Unknown variant kinds \\['lookup'\\]"):
         evaluate_run(run_dir, trusted=False, kinds=["lookup"])
+    assert result["train_tasks"] == "the run's"
+
+    more = evaluate_run(run_dir, trusted=False, steps=2, kinds=["oracle"], n_train_tasks=23)
+    assert (more["n_train_tasks"], more["n_validation_tasks"]) == (23, 2)
+    assert more["train_tasks"] == "23 drawn from the run's training-task seed" and more["n_test_tasks"] == 2
+    with pytest.raises(ValueError, match="n_train_tasks must be >= 2"):
+        evaluate_run(run_dir, trusted=False, n_train_tasks=1)

@@ -29,6 +29,12 @@ transitions, pooled over tasks, z read from the whole context (the posterior mea
 from ``blind`` to a perfect prediction it closes; with the nats the posterior carries (its KL to the prior).
 ``matched`` needs dynamics that do not depend on the task (checked, as in ``context_information``).
 
+``--n-train-tasks N`` asks whether the map from context to task is limited by the number of training tasks:
+the probe then draws N training tasks from the run's training-task seed (the env draws as many as asked) in
+place of the run's own, and explores them with the run's policy as before; the test tasks stay the run's.
+``pearl``'s encoder was trained on the run's tasks only, so with N tasks it reads tasks it never saw in
+training, as it does on the test tasks.
+
 The loss is the squared error of rewards divided by the training pool's standard deviation (a fraction of
 the reward variance) plus ``--kl-weight`` times the KL in nats, averaged over the meta-batch's tasks. PEARL's
 own weight (``kl_lambda`` 0.01 on the KL summed over the 8 tasks of a meta-batch) balances the critic's Bellman
@@ -37,7 +43,8 @@ of this probe: the supervised encoder stayed at the blind floor on the training 
 weight is its own.
 
     python -m research.experiments.encoder_capacity RUN_DIR [RUN_DIR ...] --out FILE [--trusted] \
-        [--latent-dims 3 8] [--aggregations product mean_pool] [--steps 40000] [--kl-weight 0.01]
+        [--latent-dims 3 8] [--aggregations product mean_pool] [--steps 40000] [--kl-weight 0.01] \
+        [--n-train-tasks 3600]
 """
 
 from __future__ import annotations
@@ -59,6 +66,7 @@ from torch.nn import functional as F
 from research.experiments.context_information import best_matches, candidate_rewards, replay
 from research.experiments.run_arguments import load_final_model, run_header
 from sb3_pearl import PEARL
+from sb3_pearl.common.tasks import derive_task_seeds, draw_tasks
 from sb3_pearl.pearl.encoder import CONTEXT_AGGREGATIONS, ContextEncoder, RewardDecoder, kl_to_standard_normal
 from sb3_pearl_zoo.experiment import EVAL_SEED
 
@@ -292,14 +300,21 @@ def evaluate_run(
     kl_weight: float = 0.01,
     learning_rate: float = 1e-3,
     patience: int = 10,
+    n_train_tasks: int | None = None,
 ) -> dict[str, Any]:
     """Every variant's reward R^2 on the test tasks' (and the training tasks' held-out) query transitions,
-    for the variants of ``kinds`` (and ``blind``)."""
+    for the variants of ``kinds`` (and ``blind``); on ``n_train_tasks`` tasks drawn from the run's
+    training-task seed instead of the run's own where it is given."""
     unknown = sorted(set(kinds) - set(VARIANT_KINDS))
     if unknown:
         raise ValueError(f"Unknown variant kinds {unknown}; allowed: {', '.join(VARIANT_KINDS)}.")
+    if n_train_tasks is not None and n_train_tasks < 2:
+        raise ValueError(f"n_train_tasks must be >= 2 (a tenth, at least one, is held out), got {n_train_tasks}.")
     config, env, model = load_final_model(run_dir, trusted)
     train_tasks, test_tasks = list(model.train_tasks), list(model.test_tasks)
+    drawn = n_train_tasks is not None and n_train_tasks != len(train_tasks)
+    if drawn:
+        train_tasks = draw_tasks(env, n_train_tasks, derive_task_seeds(model.task_seed)[0], "train")
     train_codes, test_codes = standardised_codes(env, train_tasks, test_tasks)
     n_steps = config.n_explore_steps
 
@@ -377,6 +392,7 @@ def evaluate_run(
     return {
         **run_header(config, "product"),
         "n_train_tasks": len(train_tasks),
+        "train_tasks": f"{len(train_tasks)} drawn from the run's training-task seed" if drawn else "the run's",
         "n_validation_tasks": n_validation,
         "n_test_tasks": len(test_tasks),
         "n_explore_steps": n_steps,
@@ -410,9 +426,14 @@ def main() -> None:
     parser.add_argument(
         "--variants", nargs="+", choices=VARIANT_KINDS, default=list(VARIANT_KINDS), help="what to score (all)"
     )
+    parser.add_argument(
+        "--n-train-tasks", type=int, help="draw this many training tasks from the run's seed (default: the run's)"
+    )
     args = parser.parse_args()
     if min(args.steps, args.train_rollouts, args.patience) < 1:
         parser.error("--steps, --train-rollouts and --patience must be >= 1")
+    if args.n_train_tasks is not None and args.n_train_tasks < 2:
+        parser.error(f"--n-train-tasks must be >= 2, got {args.n_train_tasks}")
     results = {
         str(run_dir): evaluate_run(
             run_dir,
@@ -426,6 +447,7 @@ def main() -> None:
             kl_weight=args.kl_weight,
             learning_rate=args.learning_rate,
             patience=args.patience,
+            n_train_tasks=args.n_train_tasks,
         )
         for run_dir in args.run_dirs
     }
