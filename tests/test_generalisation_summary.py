@@ -51,7 +51,7 @@ def write_run(
 def test_a_budget_grid_scores_against_its_own_references(tmp_path, monkeypatch):
     monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
     grid = tmp_path / "budget"
-    changes = {"n_train_tasks": 400}
+    changes = {"n_train_tasks": 1000}
     write_run(grid, "rbf_pearl", 1, [0, 0, 880, 880], n_timesteps=300_000, overrides=changes)
     write_run(grid, "rbf_pearl", 2, [0, 0, 900, 900], n_timesteps=300_000, overrides=changes)
     write_run(grid, "blind_sac", 1, [0, 0, 850, 850], n_timesteps=300_000)
@@ -60,7 +60,7 @@ def test_a_budget_grid_scores_against_its_own_references(tmp_path, monkeypatch):
     result = generalisation_summary.summarise(tmp_path, last=2)
 
     (cell,) = result["cells"]  # the references are not cells of their own
-    assert cell["changed"] == {"n_timesteps": 300_000, "n_train_tasks": 400}
+    assert cell["changed"] == {"n_timesteps": 300_000, "n_train_tasks": 1000}
     assert cell["n_seeds"] == 2
     assert cell["references"]["blind"] == pytest.approx(850)
     assert cell["references"]["oracle"] == pytest.approx(950)
@@ -85,7 +85,7 @@ def test_references_at_another_budget_are_not_used(tmp_path, monkeypatch):
     monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
     grid = tmp_path / "budget"
     write_run(grid, "rbf_pearl", 1, [880, 880], n_timesteps=300_000)
-    write_run(grid, "blind_sac", 1, [850, 850])  # the cpu scale's 150,000 steps
+    write_run(grid, "blind_sac", 1, [850, 850])  # the cpu scale's 250,000 steps
     write_run(grid, "oracle_sac", 1, [950, 950])
 
     (cell,) = generalisation_summary.summarise(tmp_path, last=2)["cells"]
@@ -97,17 +97,17 @@ def test_references_at_another_budget_are_not_used(tmp_path, monkeypatch):
 def test_reference_runs_are_listed_per_setting(tmp_path, monkeypatch):
     monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
     grid = tmp_path / "refcheck"  # a grid of reference runs only
-    write_run(grid, "oracle_sac", 1, [900, 940], overrides={"n_train_tasks": 400})
-    write_run(grid, "oracle_sac", 2, [920, 960], overrides={"n_train_tasks": 400})
+    write_run(grid, "oracle_sac", 1, [900, 940], overrides={"n_train_tasks": 1000})
+    write_run(grid, "oracle_sac", 2, [920, 960], overrides={"n_train_tasks": 1000})
     write_run(grid, "oracle_sac", 3, [800, 800])
 
     result = generalisation_summary.summarise(tmp_path, last=1)
 
     assert result["cells"] == []
     by_change = {json.dumps(row["changed"]): row for row in result["reference_cells"]}
-    default, more_tasks = by_change["{}"], by_change['{"n_train_tasks": 400}']
+    default, more_tasks = by_change["{}"], by_change['{"n_train_tasks": 1000}']
     assert default["changed"] == {} and default["seeds"] == {"2": pytest.approx(800)}
-    assert more_tasks["changed"] == {"n_train_tasks": 400}
+    assert more_tasks["changed"] == {"n_train_tasks": 1000}
     assert more_tasks["n_seeds"] == 2
     assert more_tasks["mean"] == pytest.approx(950)
     assert more_tasks["std"] == pytest.approx(10)
@@ -139,13 +139,13 @@ def test_references_of_another_task_family_are_not_used(tmp_path, monkeypatch):
 
 
 def test_references_run_with_two_settings_at_one_budget_are_refused(tmp_path, monkeypatch):
-    """Pooling an oracle on 100 tasks with one on 400 would score the cell against neither."""
+    """Pooling an oracle on 400 tasks with one on 1000 would score the cell against neither."""
     monkeypatch.setattr(generalisation_summary, "REFERENCES", tmp_path / "no_table.json")
     grid = tmp_path / "budget"
     write_run(grid, "rbf_pearl", 1, [880, 880])
     write_run(grid, "blind_sac", 1, [850, 850])
     write_run(grid, "oracle_sac", 1, [950, 950])
-    write_run(grid, "oracle_sac", 2, [970, 970], overrides={"n_train_tasks": 400})
+    write_run(grid, "oracle_sac", 2, [970, 970], overrides={"n_train_tasks": 1000})
 
     with pytest.raises(SystemExit, match=r"oracle_sac references .* different settings"):
         generalisation_summary.summarise(tmp_path, last=2)
