@@ -6,18 +6,18 @@ SocialRL/PointRobot-v0:
   oracle: -6.4        # hand-written policy that drives to the goal
   source: python -m research.scripts.reference_policies (docs/environments.md)
 SocialRL/Racer-v0:
-  task_blind: 52.0
-  oracle: 68.7
-  source: train.py --algo blind_sac / oracle_sac, 3 seeds each, final meta-test (docs/results.md)
+  task_blind: 47.3
+  oracle: 73.2
+  source: train.py --algo blind_sac / oracle_sac on 400 training tasks (today's cpu scale), 3 seeds each, final meta-test (research/results/reproduction_v2)
 SocialRL/GazeControl-v0:
   task_blind: 814
   oracle: 944
-  source: train.py --algo blind_sac / oracle_sac, 3 seeds each, final meta-test (docs/results.md)
+  source: train.py --algo blind_sac / oracle_sac, 3 seeds each, final meta-test (docs/results.md); measured at the cpu scale before issue 19 (100 training tasks, 150,000 steps), to be replaced from research/results/reproduction_v2
 SocialRL/GazeControlNonLinear-v0:
   task_blind: -124
   oracle: -61
-  source: train.py --algo blind_sac / oracle_sac, 1 seed each, final meta-test (docs/results.md)
+  source: train.py --algo blind_sac / oracle_sac, 1 seed each, final meta-test (docs/results.md); measured at the cpu scale before issue 19 (100 training tasks, 150,000 steps), to be replaced from research/results/reproduction_v2
 SocialRL/SocialNavigation-v0:
   task_blind: 7.4
   oracle: 18.6
-  source: train.py --algo blind_sac (1 seed) / oracle_sac (2 seeds), final meta-test (docs/results.md)
+  source: train.py --algo blind_sac (1 seed) / oracle_sac (2 seeds), final meta-test (docs/results.md); measured at the cpu scale before issue 19 (100 training tasks), to be replaced from research/results/reproduction_v2
