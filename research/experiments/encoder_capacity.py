@@ -32,8 +32,8 @@ from ``blind`` to a perfect prediction it closes; with the nats the posterior ca
 ``--n-train-tasks N`` asks whether the map from context to task is limited by the number of training tasks:
 the probe then draws N training tasks from the run's training-task seed (the env draws as many as asked) in
 place of the run's own, and explores them with the run's policy as before; the test tasks stay the run's.
-``pearl``'s encoder was trained on the run's tasks only, so with N tasks it reads tasks it never saw in
-training, as it does on the test tasks.
+``pearl``'s encoder was trained on the run's tasks only, so with N tasks it reads tasks it did not train on
+(the racer's sampler draws a different set for another N, none of them the run's), as on the test tasks.
 
 The loss is the squared error of rewards divided by the training pool's standard deviation (a fraction of
 the reward variance) plus ``--kl-weight`` times the KL in nats, averaged over the meta-batch's tasks. PEARL's
