@@ -17,6 +17,9 @@ Subcommands (``python -m sb3_pearl_zoo.plots SUBCOMMAND --help``):
 - ``table``: the final-performance table in Markdown, in the paper's layout (rows PEARL, Vanilla PEARL,
   RBF-PEARL, RBF-PEARL-fp, SAC-200, SAC, MAML, RL2; one column per environment), with mean +- std over
   seeds and rliable's interquartile mean with a 95 % stratified-bootstrap confidence interval.
+- ``compare``: pairwise comparisons in Markdown (RBF-PEARL against PEARL, each meta-RL algorithm against
+  SAC-200 and the task-blind SAC, or the pairs asked for): the difference of means with Welch's interval
+  over seeds and rliable's probability of improvement with its bootstrap interval, and a verdict.
 - ``compute``: the CPU minutes per run of each cell, in the table's layout (from ``progress.csv``).
 - ``collapse``: per-latent-dimension KL (top) and posterior variance (bottom) over meta-training, one
   panel column per run (seeds collapse at different times, so they are not averaged).
@@ -39,7 +42,8 @@ no backend and saving needs no display.
 
 Modules: :mod:`~sb3_pearl_zoo.plots.runs` (reading run folders, names and colours, :class:`PlotError`),
 :mod:`~sb3_pearl_zoo.plots.curves` (``curves``, ``sac``), :mod:`~sb3_pearl_zoo.plots.table` (``table``),
-:mod:`~sb3_pearl_zoo.plots.compute` (``compute``),
+:mod:`~sb3_pearl_zoo.plots.compare` (``compare``), :mod:`~sb3_pearl_zoo.plots.compute` (``compute``),
+:mod:`~sb3_pearl_zoo.plots.bootstrap` (rliable's intervals, seeded),
 :mod:`~sb3_pearl_zoo.plots.collapse` (``collapse``), :mod:`~sb3_pearl_zoo.plots.latents` (``latents``, ``rbf``),
 :mod:`~sb3_pearl_zoo.plots.trajectories` (``trajectories``), :mod:`~sb3_pearl_zoo.plots.ablation` (``ablation``)
 and :mod:`~sb3_pearl_zoo.plots.cli` (the command line that ``python -m`` runs).
@@ -48,6 +52,7 @@ and :mod:`~sb3_pearl_zoo.plots.cli` (the command line that ``python -m`` runs).
 from sb3_pearl_zoo.plots.ablation import ablation_figure, ablation_scores, ablation_table
 from sb3_pearl_zoo.plots.cli import build_parser, main
 from sb3_pearl_zoo.plots.collapse import collapse_figure
+from sb3_pearl_zoo.plots.compare import Comparison, comparison_report, probability_of_improvement
 from sb3_pearl_zoo.plots.compute import compute_table, run_compute, segment_total
 from sb3_pearl_zoo.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl_zoo.plots.latents import TaskColours, adapted_latents, latents_figure, rbf_figure, task_colours
@@ -68,6 +73,7 @@ from sb3_pearl_zoo.plots.trajectories import PAPER_WEIGHTS, trajectories_figure
 
 __all__ = [
     "PAPER_WEIGHTS",
+    "Comparison",
     "Evaluations",
     "PlotError",
     "TaskColours",
@@ -78,6 +84,7 @@ __all__ = [
     "algo_name",
     "build_parser",
     "collapse_figure",
+    "comparison_report",
     "compute_table",
     "curves_figure",
     "env_name",
@@ -91,6 +98,7 @@ __all__ = [
     "load_evaluations",
     "load_run_model",
     "main",
+    "probability_of_improvement",
     "rbf_figure",
     "read_progress",
     "run_compute",

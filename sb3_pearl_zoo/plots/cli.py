@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from sb3_pearl_zoo.plots.ablation import DEFAULT_REFERENCES, ablation_scores, ablation_table, draw_ablation
 from sb3_pearl_zoo.plots.collapse import collapse_figure
+from sb3_pearl_zoo.plots.compare import comparison_report
 from sb3_pearl_zoo.plots.compute import compute_table
 from sb3_pearl_zoo.plots.curves import curves_figure, frozen_encoder_figure, sac_figure
 from sb3_pearl_zoo.plots.latents import TASK_SETS, latents_figure, rbf_figure
@@ -73,6 +74,26 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument(
         "--json", metavar="FILE", help="also write the cells as JSON: {algorithm: {env id: {mean, ...}}}"
     )
+    compare = add(
+        "compare",
+        "pairwise comparisons (X - Y and P(X > Y), each with a 95 %% bootstrap CI) in Markdown "
+        "(printed; also written to -o)",
+        output_required=False,
+    )
+    compare.add_argument("logdir")
+    compare.add_argument("--envs", nargs="+", help="env ids (default: every env with runs)")
+    compare.add_argument(
+        "--pairs",
+        nargs="+",
+        metavar="X:Y",
+        help="algorithm pairs, e.g. rbf_pearl:mlp_pearl (default: RBF-PEARL vs PEARL and every meta-RL "
+        "algorithm vs SAC-200 and the task-blind SAC, where both have runs)",
+    )
+    compare.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples")
+    compare.add_argument("--last", type=int, default=1, help="score a run by its mean over its last N meta-tests")
+    compare.add_argument("--posterior", help=POSTERIOR_HELP)
+    compare.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
+    compare.add_argument("--json", metavar="FILE", help='also write the numbers as JSON: {"X vs Y": {env id: ...}}')
     compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
     compute.add_argument("logdir")
     compute.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
@@ -138,6 +159,19 @@ def run_command(args: argparse.Namespace) -> Figure | str:
             json_path=args.json,
             allow_mixed=args.allow_mixed,
             score=args.score,
+        )
+    if args.command == "compare":
+        if args.reps < 1:
+            raise PlotError(f"--reps must be >= 1, got {args.reps}.")
+        return comparison_report(
+            args.logdir,
+            args.envs,
+            args.pairs,
+            args.reps,
+            last=args.last,
+            posterior=args.posterior,
+            json_path=args.json,
+            allow_mixed=args.allow_mixed,
         )
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sb3_pearl_zoo.plots.bootstrap import interval_estimates
 from sb3_pearl_zoo.plots.runs import (
     LEVEL_ALGOS,
     PER_TASK_ALGOS,
@@ -71,6 +71,13 @@ def final_scores(runs: Sequence[Evaluations], last: int = 1) -> np.ndarray:
     return np.stack([run.task_returns[-last:].mean(axis=0) for run in runs])  # type: ignore[index]
 
 
+def aggregate_iqm(scores: np.ndarray) -> np.ndarray:
+    """rliable's interquartile mean of a ``[runs, tasks]`` matrix, as the 1-D array a bootstrap statistic returns."""
+    from rliable import metrics  # imported here: interval_estimates reports a failed rliable import first
+
+    return np.array([metrics.aggregate_iqm(scores)])
+
+
 def iqm_intervals(
     scores: dict[str, np.ndarray], reps: int = DEFAULT_BOOTSTRAP_REPS, seed: int = 0
 ) -> dict[str, tuple[float, float, float]]:
@@ -80,33 +87,8 @@ def iqm_intervals(
     same ``seed``, so a cell's interval does not change when other cells gain runs. Returns
     ``{key: (iqm, low, high)}``.
     """
-    try:
-        from rliable import library, metrics
-    except ImportError as error:  # rliable 1.2 needs arch < 8, which fails to import with pandas >= 3
-        raise PlotError(
-            f"The table needs rliable, which failed to import ({error}). Install it with `pip install rliable`; "
-            "with rliable 1.2 (arch 7) also `pip install 'pandas<3'`."
-        ) from error
-    # rliable 1.2's stratified bootstrap draws its resamples from NumPy's global generator (np.random.choice),
-    # not from the random_state it is given, so the global state is seeded here and restored afterwards.
-    global_state = np.random.get_state()
-    estimates = {}
-    try:
-        for key, matrix in scores.items():
-            np.random.seed(seed)
-            with warnings.catch_warnings():
-                # rliable passes a RandomState to arch through an argument that arch deprecates.
-                warnings.simplefilter("ignore", FutureWarning)
-                points, intervals = library.get_interval_estimates(
-                    {key: matrix},
-                    lambda resampled: np.array([metrics.aggregate_iqm(resampled)]),
-                    reps=reps,
-                    random_state=np.random.RandomState(seed),
-                )
-            estimates[key] = (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0]))
-    finally:
-        np.random.set_state(global_state)
-    return estimates
+    estimates = interval_estimates(scores, aggregate_iqm, reps, seed)
+    return {key: (float(points[0]), float(low[0]), float(high[0])) for key, (points, low, high) in estimates.items()}
 
 
 def column_decimals(values: Sequence[float]) -> int:
