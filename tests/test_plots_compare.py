@@ -7,23 +7,23 @@ import numpy as np
 import pytest
 from rliable import metrics
 from scipy import stats
-from test_plots import META_STEPS, POINT, write_run
+from test_plots import META_STEPS, POINT, RACER, write_run
 
 from sb3_pearl_zoo import plots
 from sb3_pearl_zoo.plots import PlotError
-from sb3_pearl_zoo.plots.compare import Comparison, compare_env, default_pairs, parse_pair, welch_interval
+from sb3_pearl_zoo.plots.compare import Comparison, compare_env, default_pairs, parse_pair, parse_pairs, welch_interval
 
 N_TASKS = 5
 
 
-def make_logdir(tmp_path, means: dict[str, float], spread: float = 1.0):
-    """Three seeds of each algorithm on POINT: every evaluation of every task is its mean plus unit noise."""
+def make_logdir(tmp_path, means: dict[str, float], env_id: str = POINT):
+    """Three seeds of each algorithm on ``env_id``: every evaluation of every task is its mean plus unit noise."""
     rng = np.random.default_rng(1)
     for algo, mean in means.items():
         steps = np.array([200]) if algo == "sac200" else META_STEPS
         for seed in range(3):
-            returns = mean + spread * rng.normal(size=(len(steps), N_TASKS))
-            write_run(tmp_path, algo, POINT, seed, returns, steps)
+            returns = mean + rng.normal(size=(len(steps), N_TASKS))
+            write_run(tmp_path, algo, env_id, seed, returns, steps)
     return tmp_path
 
 
@@ -46,9 +46,34 @@ def test_welch_interval_matches_its_closed_form():
     assert (low, high) == pytest.approx((difference - half, difference + half))
 
 
-def test_welch_interval_needs_two_seeds_a_side():
+def test_welch_interval_needs_two_seeds_a_side_and_is_a_point_without_spread():
     _, low, high = welch_interval(np.ones((1, 3)), np.zeros((3, 3)) + np.arange(3)[:, None])
     assert math.isnan(low) and math.isnan(high)
+    assert welch_interval(np.full((3, 2), 2.0), np.full((2, 2), 0.5)) == (1.5, 1.5, 1.5)
+
+
+@pytest.mark.filterwarnings("ignore:random_state is deprecated:FutureWarning")  # arch, called by rliable
+def test_probability_interval_is_rliables_seeded_bootstrap_whatever_the_other_pairs():
+    from rliable import library
+
+    rng = np.random.default_rng(3)
+    scores = {
+        "rbf_pearl": rng.normal(1, 1, (3, 4)),
+        "mlp_pearl": rng.normal(0, 1, (3, 4)),
+        "sac200": rng.normal(size=(2, 4)),
+    }
+    alone = compare_env(scores, [("rbf_pearl", "mlp_pearl")], reps=300, seed=5)[0]
+    with_others = compare_env(scores, [("rbf_pearl", "sac200"), ("rbf_pearl", "mlp_pearl")], reps=300, seed=5)[1]
+    assert alone == with_others
+    np.random.seed(5)  # rliable 1.2 resamples from NumPy's global generator
+    points, intervals = library.get_interval_estimates(
+        {"pair": [scores["rbf_pearl"], scores["mlp_pearl"]]},
+        lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+        reps=300,
+        random_state=np.random.RandomState(5),
+    )
+    assert alone.probability == pytest.approx(points["pair"][0])
+    assert alone.probability_ci == pytest.approx((intervals["pair"][0, 0], intervals["pair"][1, 0]))
 
 
 @pytest.mark.parametrize(
@@ -61,6 +86,7 @@ def test_verdict_reads_the_side_of_zero(interval, verdict):
     assert Comparison("rbf_pearl", "mlp_pearl", 1.0, (math.nan, math.nan), 0.5, (0.5, 0.5), (1, 3)).verdict == (
         "too few seeds"
     )
+    assert Comparison("rbf_pearl", "mlp_pearl", 1.0, (1.0, 1.0), 1.0, (1.0, 1.0), (3, 3)).verdict == "RBF-PEARL better"
 
 
 def test_default_pairs_ask_the_papers_questions_among_the_algorithms_present():
@@ -69,13 +95,21 @@ def test_default_pairs_ask_the_papers_questions_among_the_algorithms_present():
         ("mlp_pearl", "sac200"),
         ("rbf_pearl", "sac200"),
     ]
+    assert default_pairs(["rl2", "maml_ppo", "blind_sac", "vanilla_pearl"]) == [
+        ("vanilla_pearl", "blind_sac"),
+        ("maml_ppo", "blind_sac"),
+        ("rl2", "blind_sac"),
+    ]
 
 
 def test_parse_pair_resolves_aliases_and_refuses_bad_text():
     assert parse_pair("rbf_pearl:pearl") == ("rbf_pearl", "mlp_pearl")
+    assert parse_pair(" rbf_pearl : sac200 ") == ("rbf_pearl", "sac200")
     for text in ("rbf_pearl", "rbf_pearl:", "a:b:c", "pearl:mlp_pearl"):
         with pytest.raises(PlotError, match="pair"):
             parse_pair(text)
+    with pytest.raises(PlotError, match="more than once: rbf_pearl:mlp_pearl"):
+        parse_pairs(["rbf_pearl:pearl", "rbf_pearl:mlp_pearl"])
 
 
 def test_report_separates_clearly_different_algorithms_and_writes_json(tmp_path):
@@ -86,7 +120,7 @@ def test_report_separates_clearly_different_algorithms_and_writes_json(tmp_path)
     assert set(cells) == {"RBF-PEARL vs PEARL", "PEARL vs SAC-200", "RBF-PEARL vs SAC-200"}
     clear = cells["RBF-PEARL vs PEARL"][POINT]
     assert clear["verdict"] == "RBF-PEARL better" and clear["probability_of_improvement"] == 1.0
-    assert clear["difference_ci"][0] < clear["difference"] < clear["difference_ci"][1]
+    assert 0 < clear["difference_ci"][0] < clear["difference_ci"][1] < 20
     assert cells["PEARL vs SAC-200"][POINT]["verdict"] == "SAC-200 better"
     assert cells["RBF-PEARL vs SAC-200"][POINT]["verdict"] == "unclear"
 
@@ -101,15 +135,37 @@ def test_report_scores_the_last_meta_tests_as_the_table_does(tmp_path):
     assert f"| RBF-PEARL vs PEARL | 3 vs 3 | {expected:+.2f} [" in report
 
 
-def test_report_refuses_pairs_without_runs_and_mismatched_tasks(tmp_path):
+def test_report_refuses_pairs_without_runs_and_bad_scores(tmp_path):
     logdir = make_logdir(tmp_path, {"rbf_pearl": 1.0, "mlp_pearl": 0.0})
-    with pytest.raises(PlotError, match=r"No runs of .* for sac200"):
+    with pytest.raises(PlotError, match="No env has runs of both algorithms of the pairs asked for"):
         plots.comparison_report(logdir, pairs=["rbf_pearl:sac200"])
+    with pytest.raises(PlotError, match="Point robot: no runs of both algorithms of rbf_pearl:sac200"):
+        plots.comparison_report(logdir, envs=[POINT], pairs=["rbf_pearl:sac200"])
     with pytest.raises(PlotError, match="same test tasks"):
         compare_env({"rbf_pearl": np.zeros((3, 4)), "mlp_pearl": np.zeros((3, 5))}, [("rbf_pearl", "mlp_pearl")])
+    with pytest.raises(PlotError, match="Non-finite meta-test scores in PEARL"):
+        compare_env({"rbf_pearl": np.zeros((3, 4)), "mlp_pearl": np.full((3, 4), np.nan)}, [("rbf_pearl", "mlp_pearl")])
     only_reference = make_logdir(tmp_path / "other", {"oracle_sac": 1.0})
-    with pytest.raises(PlotError, match="--pairs"):
+    with pytest.raises(PlotError, match="a default pair"):
         plots.comparison_report(only_reference)
+
+
+def test_report_names_envs_a_pair_could_not_be_compared_on(tmp_path):
+    logdir = make_logdir(tmp_path, {"rbf_pearl": 1.0, "mlp_pearl": 0.0})
+    make_logdir(tmp_path, {"rbf_pearl": 1.0}, env_id=RACER)
+    report = plots.comparison_report(logdir, pairs=["rbf_pearl:pearl"], reps=20)
+    assert "### Point robot" in report and "### Racer" not in report
+    assert "Not compared (no runs of both algorithms): Racer (rbf_pearl:mlp_pearl)." in report
+
+
+def test_report_checks_only_the_compared_cells(tmp_path):
+    logdir = make_logdir(tmp_path, {"rbf_pearl": 1.0, "mlp_pearl": 0.0})
+    first = write_run(logdir, "oracle_sac", POINT, 0, np.zeros((3, N_TASKS)), META_STEPS)
+    first.rename(first.with_name(f"{plots.env_slug(POINT)}_5"))
+    write_run(logdir, "oracle_sac", POINT, 0, np.zeros((3, N_TASKS)), META_STEPS)  # seed 0 again: a bad cell
+    with pytest.raises(PlotError, match="seed 0 appears"):
+        plots.final_table(logdir)
+    assert "RBF-PEARL vs PEARL" in plots.comparison_report(logdir, reps=20)
 
 
 def test_compare_command_prints_the_report(tmp_path, capsys):
@@ -118,3 +174,4 @@ def test_compare_command_prints_the_report(tmp_path, capsys):
     assert "RBF-PEARL vs PEARL" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         plots.main(["compare", str(logdir), "--reps", "0"])
+    assert "--reps must be >= 1, got 0" in capsys.readouterr().err

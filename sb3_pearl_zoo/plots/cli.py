@@ -76,8 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare = add(
         "compare",
-        "pairwise comparisons (X - Y and P(X > Y), each with a 95 %% bootstrap CI) in Markdown "
-        "(printed; also written to -o)",
+        "pairwise comparisons in Markdown (X - Y with Welch's 95 %% interval over seeds, P(X > Y) with its "
+        "95 %% bootstrap interval; printed, also written to -o)",
         output_required=False,
     )
     compare.add_argument("logdir")
@@ -92,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples")
     compare.add_argument("--last", type=int, default=1, help="score a run by its mean over its last N meta-tests")
     compare.add_argument("--posterior", help=POSTERIOR_HELP)
+    compare.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
     compare.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
     compare.add_argument("--json", metavar="FILE", help='also write the numbers as JSON: {"X vs Y": {env id: ...}}')
     compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
@@ -172,6 +173,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
             posterior=args.posterior,
             json_path=args.json,
             allow_mixed=args.allow_mixed,
+            score=args.score,
         )
     if args.command == "compute":
         return compute_table(args.logdir, args.envs)

@@ -36,6 +36,7 @@ from sb3_pearl_zoo.plots.runs import (
     PlotError,
     algo_name,
     check_cells,
+    describe_available,
     env_name,
     load_env_runs,
 )
@@ -52,8 +53,8 @@ BASELINE_ALGOS = ("sac200", "blind_sac")
 class Comparison:
     """X against Y on one env: difference of means and probability of improvement, each with a 95 % CI."""
 
-    better: str
-    worse: str
+    x: str
+    y: str
     difference: float
     difference_ci: tuple[float, float]
     probability: float
@@ -64,13 +65,13 @@ class Comparison:
     def verdict(self) -> str:
         """Which of the two the difference's interval favours: "unclear" when it contains 0, "too few seeds"
         when a side has one seed (no interval)."""
-        low, high = self.difference_ci
-        if not np.isfinite([low, high]).all():
+        if min(self.n_seeds) < 2:
             return "too few seeds"
+        low, high = self.difference_ci
         if low > 0:
-            return f"{algo_name(self.better)} better"
+            return f"{algo_name(self.x)} better"
         if high < 0:
-            return f"{algo_name(self.worse)} better"
+            return f"{algo_name(self.y)} better"
         return "unclear"
 
 
@@ -91,29 +92,43 @@ def probability_statistic(scores_x: np.ndarray, scores_y: np.ndarray) -> np.ndar
 
 
 def welch_interval(scores_x: np.ndarray, scores_y: np.ndarray) -> tuple[float, float, float]:
-    """The difference of the per-seed means of two ``[seeds, tasks]`` matrices with Welch's 95 % t interval
-    (NaN bounds when a side has fewer than 2 seeds, or both have no spread at all)."""
+    """The difference of the per-seed means of two ``[seeds, tasks]`` matrices with Welch's 95 % t interval.
+
+    NaN bounds when a side has fewer than 2 seeds; when neither side varies over its seeds the interval is
+    the difference itself (the seeds agree exactly, so there is nothing to be uncertain about).
+    """
     try:
         from scipy import stats
     except ImportError as error:
         raise PlotError(f"Comparisons need scipy ({error}); it comes with rliable: `pip install rliable`.") from error
     per_seed_x, per_seed_y = scores_x.mean(axis=1), scores_y.mean(axis=1)
     difference = float(per_seed_x.mean() - per_seed_y.mean())
-    if min(len(per_seed_x), len(per_seed_y)) < 2 or (per_seed_x.std() == 0 and per_seed_y.std() == 0):
+    if min(len(per_seed_x), len(per_seed_y)) < 2:
         return difference, math.nan, math.nan
+    if np.ptp(per_seed_x) == 0 and np.ptp(per_seed_y) == 0:
+        return difference, difference, difference
     interval = stats.ttest_ind(per_seed_x, per_seed_y, equal_var=False).confidence_interval(0.95)
     return difference, float(interval.low), float(interval.high)
 
 
 def parse_pair(text: str) -> tuple[str, str]:
     """``"X:Y"`` (algorithm folder names or aliases) as a pair of registry names."""
-    parts = text.split(":")
+    parts = [part.strip() for part in text.split(":")]
     if len(parts) != 2 or not all(parts):
         raise PlotError(f"A pair is two algorithm folders joined by ':', e.g. rbf_pearl:mlp_pearl; got {text!r}.")
     first, second = (canonical_name(part) for part in parts)
     if first == second:
         raise PlotError(f"A pair compares two different algorithms; got {text!r}.")
     return first, second
+
+
+def parse_pairs(texts: Sequence[str]) -> list[tuple[str, str]]:
+    """Every ``"X:Y"`` of ``texts`` parsed (:func:`parse_pair`); a pair given twice is an error."""
+    pairs = [parse_pair(text) for text in texts]
+    repeated = sorted({f"{x}:{y}" for x, y in pairs if pairs.count((x, y)) > 1})
+    if repeated:
+        raise PlotError(f"Each pair once, please; given more than once: {', '.join(repeated)}.")
+    return pairs
 
 
 def default_pairs(algos: Sequence[str]) -> list[tuple[str, str]]:
@@ -132,6 +147,10 @@ def compare_env(
 ) -> list[Comparison]:
     """The comparisons of ``pairs`` from one env's ``{algo: [seeds, tasks]}`` score matrices (``reps`` and
     ``seed``: the bootstrap of P(X > Y))."""
+    compared = {algo for pair in pairs for algo in pair}
+    not_finite = sorted(algo_name(algo) for algo in compared if not np.isfinite(scores[algo]).all())
+    if not_finite:
+        raise PlotError(f"Non-finite meta-test scores in {', '.join(not_finite)}: a comparison needs finite scores.")
     for x, y in pairs:
         if scores[x].shape[1] != scores[y].shape[1]:
             raise PlotError(
@@ -147,8 +166,8 @@ def compare_env(
         difference, difference_low, difference_high = welch_interval(scores[x], scores[y])
         comparisons.append(
             Comparison(
-                better=x,
-                worse=y,
+                x=x,
+                y=y,
                 difference=difference,
                 difference_ci=(difference_low, difference_high),
                 probability=float(points[0]),
@@ -165,7 +184,7 @@ def comparisons_as_json(results: dict[str, list[Comparison]]) -> dict[str, dict[
     cells: dict[str, dict[str, dict[str, Any]]] = {}
     for env_id, comparisons in results.items():
         for item in comparisons:
-            cells.setdefault(f"{algo_name(item.better)} vs {algo_name(item.worse)}", {})[env_id] = {
+            cells.setdefault(f"{algo_name(item.x)} vs {algo_name(item.y)}", {})[env_id] = {
                 "difference": item.difference,
                 "difference_ci": [value if math.isfinite(value) else None for value in item.difference_ci],
                 "probability_of_improvement": item.probability,
@@ -189,7 +208,7 @@ def format_env(env_id: str, comparisons: Sequence[Comparison], decimals: int) ->
         p_low, p_high = item.probability_ci
         interval = f" [{low:+.{decimals}f}, {high:+.{decimals}f}]" if np.isfinite([low, high]).all() else ""
         lines.append(
-            f"| {algo_name(item.better)} vs {algo_name(item.worse)} | {item.n_seeds[0]} vs {item.n_seeds[1]} "
+            f"| {algo_name(item.x)} vs {algo_name(item.y)} | {item.n_seeds[0]} vs {item.n_seeds[1]} "
             f"| {item.difference:+.{decimals}f}{interval} "
             f"| {item.probability:.2f} [{p_low:.2f}, {p_high:.2f}] | {item.verdict} |"
         )
@@ -206,31 +225,44 @@ def comparison_report(
     posterior: str | None = None,
     json_path: str | Path | None = None,
     allow_mixed: bool = False,
+    score: str = "return",
 ) -> str:
     """Pairwise comparisons of the algorithms in ``logdir``, one Markdown section per env.
 
-    Runs are scored as the table scores them (``last``, ``posterior``, ``allow_mixed``: see
-    :func:`~sb3_pearl_zoo.plots.table.final_table`). ``pairs`` are ``"X:Y"`` strings; without them every
-    pair of :func:`default_pairs` that has runs of an env is compared there. An explicit pair whose
-    algorithm has no runs of a requested env is an error. ``json_path`` also writes the numbers as JSON
+    Runs are scored as the table scores them (``last``, ``posterior``, ``allow_mixed``, ``score``: see
+    :func:`~sb3_pearl_zoo.plots.table.final_table`); only the compared algorithms' cells are checked.
+    ``pairs`` are ``"X:Y"`` strings; without them every pair of :func:`default_pairs` with runs of an env
+    is compared there. A pair without runs of both algorithms on an env is an error if ``envs`` names that
+    env, else the report lists it as not compared. ``json_path`` also writes the numbers as JSON
     (:func:`comparisons_as_json`).
     """
-    wanted = None if pairs is None else [parse_pair(pair) for pair in pairs]
+    wanted = None if pairs is None else parse_pairs(pairs)
     results: dict[str, list[Comparison]] = {}
+    not_compared: list[str] = []
     for env_id in table_envs(logdir, envs):
-        needed = None if wanted is None else sorted({algo for pair in wanted for algo in pair})
-        runs = load_env_runs(logdir, env_id, algos=needed, posterior=posterior)
-        check_cells(runs, env_id, allow_mixed)
-        env_pairs = default_pairs(list(runs)) if wanted is None else wanted
+        runs = load_env_runs(logdir, env_id, posterior=posterior, score=score)
+        env_pairs = default_pairs(list(runs)) if wanted is None else [p for p in wanted if set(p) <= set(runs)]
+        missing = [] if wanted is None else [f"{x}:{y}" for x, y in wanted if (x, y) not in env_pairs]
+        if missing and envs is not None:
+            raise PlotError(
+                f"{env_name(env_id)}: no runs of both algorithms of {', '.join(missing)} in {logdir}; algorithms "
+                f"with runs of it: {', '.join(runs)}."
+            )
+        if missing or not env_pairs:
+            not_compared.append(f"{env_name(env_id)} ({', '.join(missing) if missing else 'no default pair'})")
         if not env_pairs:
             continue
-        scores = {algo: final_scores(runs[algo], last) for algo in {algo for pair in env_pairs for algo in pair}}
+        used = {algo for pair in env_pairs for algo in pair}
+        check_cells({algo: algo_runs for algo, algo_runs in runs.items() if algo in used}, env_id, allow_mixed)
+        scores = {algo: final_scores(runs[algo], last) for algo in used}
         results[env_id] = compare_env(scores, env_pairs, reps, bootstrap_seed)
     if not results:
-        raise PlotError(
-            f"No env in {logdir} has runs of both algorithms of a default pair (RBF-PEARL and PEARL, or a "
-            f"meta-RL algorithm and SAC-200 or the task-blind SAC); name pairs with --pairs X:Y."
+        asked = (
+            "the pairs asked for"
+            if wanted is not None
+            else ("a default pair (RBF-PEARL and PEARL, or a meta-RL algorithm and SAC-200 or the task-blind SAC)")
         )
+        raise PlotError(f"No env has runs of both algorithms of {asked}. {describe_available(logdir)}")
     if json_path is not None:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(comparisons_as_json(results), indent=2) + "\n")
@@ -238,12 +270,17 @@ def comparison_report(
     for env_id, comparisons in results.items():
         decimals = column_decimals([abs(item.difference) for item in comparisons] + [1.0])
         lines += format_env(env_id, comparisons, decimals)
-    scored = "the final meta-test" if last == 1 else f"the mean of each run's last {last} meta-tests"
+    measure = "success rate" if score == "success" else "return"
+    scored = f"the final meta-test {measure}"
+    if last > 1:
+        scored = f"the mean of each run's last {last} meta-test {measure}s"
     lines.append(
-        f"Runs scored by {scored} (SAC-200: its one evaluation), per test task. X - Y: the difference of the "
-        "means over seeds of each run's mean over the test tasks, with Welch's 95 % t interval over the per-seed "
-        "means (none with one seed on a side). P(X > Y): rliable's probability of improvement, with its 95 % "
-        f"stratified bootstrap interval ({reps} resamples; it treats tasks as independent, so it is narrower "
-        "than the seeds warrant). Verdict: the side of 0 the difference's interval lies on."
+        f"Runs scored by {scored} (SAC-200: its one evaluation), per test task. X - Y: the difference of "
+        "the means over seeds of each run's mean over the test tasks, with Welch's 95 % t interval over the "
+        "per-seed means (none with one seed on a side). P(X > Y): rliable's probability of improvement, with its "
+        f"95 % stratified bootstrap interval ({reps} resamples; it treats tasks as independent, so it is narrower "
+        "than the seeds warrant). Verdict: the side of 0 the difference's interval lies on; each pair is read on "
+        "its own, so among many pairs some verdicts are expected by chance."
+        + (f" Not compared (no runs of both algorithms): {'; '.join(not_compared)}." if not_compared else "")
     )
     return "\n".join(lines)
