@@ -32,6 +32,23 @@ ALLOW_MIXED_HELP = (
 )
 
 
+def add_scored_cells_arguments(command: argparse.ArgumentParser, envs_help: str, reps_help: str) -> None:
+    """The arguments of the commands that score each run of a log folder (``table``, ``compare``): which envs,
+    how runs are scored (``--last``, ``--posterior``, ``--score``), ``--allow-mixed`` and the bootstrap."""
+    command.add_argument("logdir")
+    command.add_argument("--envs", nargs="+", help=f"{envs_help} (default: every env with runs)")
+    command.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help=reps_help)
+    command.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
+    command.add_argument(
+        "--last",
+        type=int,
+        default=1,
+        help="score a run by its mean over its last N meta-tests (default 1: the final one)",
+    )
+    command.add_argument("--posterior", help=POSTERIOR_HELP)
+    command.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m sb3_pearl_zoo.plots`` command line, one subcommand per figure or table."""
     description = (
@@ -58,19 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     sac.add_argument("logdir")
     sac.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     table = add("table", "final-performance table in Markdown (printed; also written to -o)", output_required=False)
-    table.add_argument("logdir")
-    table.add_argument("--envs", nargs="+", help="env ids of the columns (default: every env with runs)")
-    table.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples of the IQM CI")
+    add_scored_cells_arguments(table, "env ids of the columns", "bootstrap resamples of the IQM CI")
     table.add_argument("--paper", action="store_true", help="add the paper's number to each cell that has one")
-    table.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
-    table.add_argument(
-        "--last",
-        type=int,
-        default=1,
-        help="score a run by its mean over its last N meta-tests (default 1: the final one)",
-    )
-    table.add_argument("--posterior", help=POSTERIOR_HELP)
-    table.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
     table.add_argument(
         "--json", metavar="FILE", help="also write the cells as JSON: {algorithm: {env id: {mean, ...}}}"
     )
@@ -80,8 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         "95 %% bootstrap interval; printed, also written to -o)",
         output_required=False,
     )
-    compare.add_argument("logdir")
-    compare.add_argument("--envs", nargs="+", help="env ids (default: every env with runs)")
+    add_scored_cells_arguments(compare, "env ids", "bootstrap resamples of the P(X > Y) interval")
     compare.add_argument(
         "--pairs",
         nargs="+",
@@ -89,11 +94,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="algorithm pairs, e.g. rbf_pearl:mlp_pearl (default: RBF-PEARL vs PEARL and every meta-RL "
         "algorithm vs SAC-200 and the task-blind SAC, where both have runs)",
     )
-    compare.add_argument("--reps", type=int, default=DEFAULT_BOOTSTRAP_REPS, help="bootstrap resamples")
-    compare.add_argument("--last", type=int, default=1, help="score a run by its mean over its last N meta-tests")
-    compare.add_argument("--posterior", help=POSTERIOR_HELP)
-    compare.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
-    compare.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
     compare.add_argument("--json", metavar="FILE", help='also write the numbers as JSON: {"X vs Y": {env id: ...}}')
     compute = add("compute", "CPU minutes per run of each cell in Markdown (printed; also written to -o)", False)
     compute.add_argument("logdir")
@@ -143,13 +143,13 @@ def run_command(args: argparse.Namespace) -> Figure | str:
     """The figure or table that the parsed command line asks for (``ablation`` also prints its points)."""
     if getattr(args, "last", 1) < 1:
         raise PlotError(f"--last must be >= 1 meta-tests, got {args.last}.")
+    if getattr(args, "reps", 1) < 1:
+        raise PlotError(f"--reps must be >= 1, got {args.reps}.")
     if args.command == "curves":
         return curves_figure(args.logdir, args.env, args.algos, args.posterior, args.allow_mixed, args.score)
     if args.command == "sac":
         return sac_figure(args.logdir, args.env)
     if args.command == "table":
-        if args.reps < 1:
-            raise PlotError(f"--reps must be >= 1, got {args.reps}.")
         return final_table(
             args.logdir,
             args.envs,
@@ -162,8 +162,6 @@ def run_command(args: argparse.Namespace) -> Figure | str:
             score=args.score,
         )
     if args.command == "compare":
-        if args.reps < 1:
-            raise PlotError(f"--reps must be >= 1, got {args.reps}.")
         return comparison_report(
             args.logdir,
             args.envs,
