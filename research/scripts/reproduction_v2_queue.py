@@ -1,0 +1,98 @@
+"""The queue lines of the reproduction grid's re-run that are still to run, in the order they answer issue 19.
+
+Each line is one ``sweep.py`` cell (one algorithm, env and seed on one core, ``--continue``), for
+``research/scripts/run_queue.sh``. A cell is left out when ``research/results/reproduction_v2/`` already holds
+an exported run of exactly its configuration (export copies finished runs only), so the same command rebuilds
+the queue in a fresh checkout, whatever the last session finished:
+
+    python -m research.scripts.reproduction_v2_queue --code /work/study-wt > runs/queue/queue.txt
+
+The order: RBF-PEARL with the task-blind and oracle SACs on linear gaze (the racer's are done but RBF-PEARL's
+seeds 1-2, queued later), then social navigation and non-linear gaze, then PEARL, Vanilla PEARL and
+RBF-PEARL-fp on all four families, RBF-PEARL's racer seeds 1-2, then MAML-PPO and RL2. PEARL runs force
+fp32 and also score the paper's mean estimate (``--eval-also mean``); SAC-200 is carried over from the first
+grid (its configuration did not change).
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import shlex
+import sys
+
+from sb3_pearl_zoo.config import resolve_config
+from sb3_pearl_zoo.hyperparams import parse_overrides
+from sb3_pearl_zoo.registry import PEARL_ALGORITHMS
+from sb3_pearl_zoo.run_folders import find_run
+
+RESULTS = pathlib.Path("research/results/reproduction_v2")
+GAZE, NONLINEAR = "SocialRL/GazeControl-v0", "SocialRL/GazeControlNonLinear-v0"
+NAVIGATION, RACER = "SocialRL/SocialNavigation-v0", "SocialRL/Racer-v0"
+REFERENCES = ("rbf_pearl", "blind_sac", "oracle_sac")
+PEARL_OVERRIDES = ["precision:fp32"]
+PEARL_ALSO = ["mean"]
+
+
+def planned_cells() -> list[tuple[str, str, int]]:
+    """Every (algorithm, env id, seed) of the re-run, in queue order."""
+    cells = [(algo, GAZE, seed) for seed in (0, 1, 2) for algo in REFERENCES]
+    cells += [(algo, RACER, seed) for seed in (0, 1, 2) for algo in ("blind_sac", "oracle_sac")]
+    cells.append(("rbf_pearl", RACER, 0))
+    cells += [(algo, env, seed) for seed in (0, 1, 2) for env in (NAVIGATION, NONLINEAR) for algo in REFERENCES]
+    cells += [
+        (algo, env, seed)
+        for seed in (0, 1, 2)
+        for env in (RACER, GAZE, NAVIGATION, NONLINEAR)
+        for algo in ("mlp_pearl", "vanilla_pearl", "rbf_pearl_fp")
+    ]
+    cells += [("rbf_pearl", RACER, 1), ("rbf_pearl", RACER, 2)]
+    cells += [
+        (algo, env, seed)
+        for seed in (0, 1, 2)
+        for env in (RACER, GAZE, NAVIGATION, NONLINEAR)
+        for algo in ("maml_ppo", "rl2")
+    ]
+    return cells
+
+
+def is_exported(algo: str, env_id: str, seed: int, results: pathlib.Path) -> bool:
+    """Whether ``results`` holds a run of exactly this cell's configuration."""
+    is_pearl = algo in PEARL_ALGORITHMS
+    config = resolve_config(
+        algo,
+        env_id,
+        seed=seed,
+        overrides=parse_overrides(PEARL_OVERRIDES) if is_pearl else {},
+        eval_also=PEARL_ALSO if is_pearl else (),
+        device="cpu",
+    )
+    return find_run(results, config) is not None
+
+
+def queue_line(algo: str, env_id: str, seed: int, code: str, python: str, log_folder: str) -> str:
+    """The shell line that runs one cell with ``sweep.py`` from the checkout ``code``."""
+    command = [python, "sweep.py", "--algos", algo, "--envs", env_id, "--seeds", str(seed)]
+    if algo in PEARL_ALGORITHMS:
+        command += ["--eval-also", *PEARL_ALSO]
+    command += ["--num-cpus", "1", "--continue", "-f", log_folder]
+    if algo in PEARL_ALGORITHMS:
+        command += ["-params", *PEARL_OVERRIDES]
+    return f"cd {shlex.quote(code)} && {shlex.join(command)}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--code", default=".", help="checkout the runs use (a worktree that edits do not touch)")
+    parser.add_argument("--python", default=sys.executable, help="interpreter of the runs")
+    parser.add_argument("--log-folder", default=str(pathlib.Path("runs/reproduction_v2").resolve()))
+    parser.add_argument("--results", type=pathlib.Path, default=RESULTS, help="the exported runs to skip")
+    args = parser.parse_args(argv)
+    remaining = [cell for cell in planned_cells() if not is_exported(*cell, args.results)]
+    for cell in remaining:
+        print(queue_line(*cell, args.code, args.python, args.log_folder))
+    print(f"{len(remaining)} of {len(planned_cells())} cells to run.", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
