@@ -10,9 +10,9 @@ SocialRL/Racer-v0:
   oracle: 73.2
   source: train.py --algo blind_sac / oracle_sac on 400 training tasks (today's cpu scale), 3 seeds each, final meta-test (research/results/reproduction_v2)
 SocialRL/GazeControl-v0:
-  task_blind: 814
-  oracle: 944
-  source: train.py --algo blind_sac / oracle_sac, 3 seeds each, final meta-test (docs/results.md); measured at the cpu scale before issue 19 (100 training tasks, 150,000 steps), to be replaced from research/results/reproduction_v2
+  task_blind: 863
+  oracle: 963
+  source: train.py --algo blind_sac / oracle_sac on 400 training tasks for 250,000 steps (today's cpu scale), 3 seeds each, final meta-test (research/results/reproduction_v2)
 SocialRL/GazeControlNonLinear-v0:
   task_blind: -124
   oracle: -61
