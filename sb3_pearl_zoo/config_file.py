@@ -35,8 +35,17 @@ def package_versions() -> dict[str, str]:
     }
 
 
+def this_cpu() -> str:
+    """The name of the CPU this process runs on, as run records give it."""
+    return cpu_model_name() or platform.processor() or platform.machine()
+
+
 def write_config(run_dir: pathlib.Path, config: RunConfig, command: Sequence[str]) -> None:
-    """``config.yml``: the resolved configuration, the command line and the package versions."""
+    """``config.yml``: the resolved configuration, the command line, the package versions and the CPU.
+
+    Every run records its CPU under ``resolved.cpu``: a run repeats bitwise on the same kind of CPU only
+    (other kinds sum the matrix products in another order), so a result's provenance names it.
+    """
     content = {**dataclasses.asdict(config), "command": list(command), "versions": package_versions()}
     # The plots read these two under "eval".
     content["eval"] = {
@@ -44,6 +53,7 @@ def write_config(run_dir: pathlib.Path, config: RunConfig, command: Sequence[str
         "posterior": config.eval_posterior,
         "also": list(config.eval_also),
     }
+    content["resolved"] = {"cpu": this_cpu()}
     write_config_content(run_dir, content)
 
 
@@ -58,15 +68,17 @@ def write_config_content(run_dir: pathlib.Path, content: dict[str, Any]) -> None
 
 def record_resolved(run_dir: pathlib.Path, model: Any) -> None:
     """Add what the model decided at setup to ``config.yml`` under ``resolved``: PEARL's precision (what
-    ``precision: auto`` became, and why) and the CPU it was decided on. The hyperparameters keep the
-    requested value, so a sweep still finds the cell it asked for."""
+    ``precision: auto`` became, and why) and the CPU it was decided on (a fresh start's: a resume
+    loads the checkpoint's precision). The hyperparameters keep the requested value, so a sweep still finds the
+    cell it asked for."""
     path = run_dir / CONFIG_FILE
     with path.open() as file:
         content = yaml.safe_load(file)
     content["resolved"] = {
+        **(content.get("resolved") or {}),
         "precision": model.precision,
         "precision_reason": model.precision_reason,
-        "cpu": cpu_model_name() or platform.processor() or platform.machine(),
+        "cpu": this_cpu(),
     }
     write_config_content(run_dir, content)
 

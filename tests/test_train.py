@@ -22,6 +22,7 @@ from sb3_pearl import PEARL
 from sb3_pearl.maml_ppo import MAMLPPO
 from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
 from sb3_pearl.rl2 import RL2
+from sb3_pearl_zoo.config_file import this_cpu
 from sb3_pearl_zoo.experiment import (
     ALGORITHMS,
     PEARL_ALGORITHMS,
@@ -39,6 +40,8 @@ def test_train_writes_a_complete_run_folder(tmp_path, algo):
     assert train_cli(tmp_path, algo) == 0
     run_dir = tmp_path / algo / "SocialRL-PointRobot-v0_1"
     assert (run_dir / "config.yml").is_file()
+    # Every run names its CPU: a result repeats bitwise only on the same kind of CPU.
+    assert yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]["cpu"] == this_cpu()
     assert (run_dir / "progress.csv").stat().st_size > 0
     if algo not in ("sac200", "sac"):  # those log one row per test task; each task's own log has it
         assert "time/cpu_seconds" in (run_dir / "progress.csv").read_text().splitlines()[0]
