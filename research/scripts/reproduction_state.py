@@ -1,0 +1,240 @@
+"""The re-run's state table: each finished seed's score, its CPU and its cost, read from the exported runs.
+
+The state of ``research/results/reproduction_v2/`` changes every session as the queue exports more cells.
+Copying per-seed numbers into its README by hand is slow and invites slips, so this script writes the
+table from the run folders themselves:
+
+    python -m research.scripts.reproduction_state research/results/reproduction_v2 --last 5 \\
+        --write research/results/reproduction_v2/README.md
+
+One row per algorithm and env with a finished seed: each seed's mean meta-test return over the last
+``--last`` evaluations (PEARL variants: the run's own z estimate, in brackets the paper's mean estimate when
+the run also scored it), the CPU the seed ran on (X an Intel Xeon, E an AMD EPYC, ? not recorded; for runs made before
+every run recorded it, the one noted in the results folder's ``cpus.yml``), mean ±
+std over the seeds of that score and of the final evaluation's, and each seed's CPU minutes. Under the
+table, per env, the share of the task-blind-to-oracle gap that each meta-RL method closes, from the
+seed means of the same score. ``--write`` replaces the lines between ``<!-- state-table:start -->`` and
+``<!-- state-table:end -->`` of a Markdown file; the prose around them stays the author's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import yaml
+
+from research.scripts.reproduction_v2_queue import RESULTS, planned_cells
+from sb3_pearl_zoo.plots.compute import run_compute
+from sb3_pearl_zoo.plots.runs import (
+    PEARL_ALGOS,
+    PlotError,
+    algo_name,
+    env_name,
+    load_config,
+    load_evaluations,
+    run_folders,
+    slug_env_id,
+    sort_algos,
+    sort_envs,
+)
+from sb3_pearl_zoo.plots.table import final_scores
+
+START, END = "<!-- state-table:start -->", "<!-- state-table:end -->"
+# Where the CPU of runs that did not record it is noted: ``{<algo folder>/<run folder>: <CPU model name>}``.
+NOTED_CPUS_FILE = "cpus.yml"
+# The CPU kinds these runs share, by a part of their model name; any other is written out.
+CPU_LETTERS = {"EPYC": "E", "Xeon": "X"}
+REFERENCE_ALGOS = ("blind_sac", "oracle_sac")
+SEEDS = (0, 1, 2)
+
+
+@dataclass(frozen=True)
+class SeedResult:
+    """One finished run: its last-N score (and the mean estimate's), its final score, its CPU and cost."""
+
+    seed: int
+    score: float
+    mean_estimate: float | None
+    final: float
+    cpu: str
+    cpu_minutes: float
+
+
+def noted_cpus(results: pathlib.Path) -> dict[str, str]:
+    """The CPUs noted in ``results/cpus.yml`` for runs that did not record theirs (empty without the file)."""
+    path = results / NOTED_CPUS_FILE
+    if not path.is_file():
+        return {}
+    noted = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(noted, dict) or not all(isinstance(value, str) for value in noted.values()):
+        raise PlotError(f"{path} must map '<algo>/<run folder>' to a CPU model name, got {noted!r}.")
+    unknown = sorted(key for key in noted if not (results / key / "config.yml").is_file())
+    if unknown:
+        raise PlotError(f"{path} names run folders that {results} does not hold: {', '.join(unknown)}.")
+    return noted
+
+
+def cpu_letter(name: str | None) -> str:
+    """The one-letter kind of a CPU model name (the name itself for other kinds, ``?`` for None)."""
+    if not name:
+        return "?"
+    return next((letter for part, letter in CPU_LETTERS.items() if part in name), name)
+
+
+def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str | None:
+    """The run's CPU: its own ``resolved.cpu``, else the one noted for it; both must agree if both exist."""
+    recorded = (config.get("resolved") or {}).get("cpu")
+    key = f"{run_dir.parent.name}/{run_dir.name}"
+    if recorded and key in noted and noted[key] != recorded:
+        raise PlotError(f"{run_dir} records CPU {recorded!r}, but {NOTED_CPUS_FILE} notes {noted[key]!r} for it.")
+    return recorded or noted.get(key)
+
+
+def seed_result(run_dir: pathlib.Path, algo: str, last: int, noted: dict[str, str] | None = None) -> SeedResult:
+    """Read one run folder's scores, CPU and CPU minutes (``noted``: CPUs of runs that did not record theirs)."""
+    config = load_config(run_dir)
+    own = load_evaluations(run_dir, algo)
+    mean_estimate = None
+    if algo in PEARL_ALGOS and "mean" in ((config.get("eval") or {}).get("also") or []):
+        mean_estimate = float(final_scores([load_evaluations(run_dir, algo, posterior="mean")], last).mean())
+    return SeedResult(
+        seed=int(config["seed"]),
+        score=float(final_scores([own], last).mean()),
+        mean_estimate=mean_estimate,
+        final=float(final_scores([own], 1).mean()),
+        cpu=cpu_letter(run_cpu(run_dir, config, noted or {})),
+        cpu_minutes=run_compute(run_dir).seconds / 60,
+    )
+
+
+def collect(results: pathlib.Path, last: int) -> dict[str, dict[str, dict[int, SeedResult]]]:
+    """``{env id: {algorithm: {seed: result}}}`` of every run folder under ``results``."""
+    cells: dict[str, dict[str, dict[int, SeedResult]]] = {}
+    noted = noted_cpus(results)
+    for (algo, slug), run_dirs in run_folders(results).items():
+        env_id = slug_env_id(slug, run_dirs[0])
+        seeds = cells.setdefault(env_id, {}).setdefault(algo, {})
+        for run_dir in run_dirs:
+            result = seed_result(run_dir, algo, last, noted)
+            if result.seed in seeds:
+                raise PlotError(
+                    f"{run_dir} repeats seed {result.seed} of {algo} on {env_id}; keep one run per seed in {results}."
+                )
+            seeds[result.seed] = result
+    return cells
+
+
+def mean_std(values: Sequence[float], decimals: int) -> str:
+    """``mean ± std`` (population std, as the results table) of two or more values, else empty."""
+    if len(values) < 2:
+        return ""
+    return f"{np.mean(values):.{decimals}f} ± {np.std(values):.{decimals}f}"
+
+
+def seed_cell(result: SeedResult | None, decimals: int) -> str:
+    """A seed's column: ``score (mean estimate) CPU``, or ``-`` for a seed not yet exported."""
+    if result is None:
+        return "-"
+    also = "" if result.mean_estimate is None else f" ({result.mean_estimate:.{decimals}f})"
+    return f"{result.score:.{decimals}f}{also} {result.cpu}"
+
+
+def table_row(algo: str, env_id: str, seeds: dict[int, SeedResult], decimals: int) -> str:
+    """One Markdown row of the state table."""
+    ordered = [seeds[seed] for seed in sorted(seeds)]
+    scores = mean_std([result.score for result in ordered], decimals)
+    mean_estimates = [result.mean_estimate for result in ordered if result.mean_estimate is not None]
+    if scores and len(mean_estimates) == len(ordered):
+        scores += f" ({mean_std(mean_estimates, decimals)})"
+    minutes = ", ".join(f"{result.cpu_minutes:.1f} {result.cpu}" for result in ordered)
+    columns = [
+        f"{algo_name(algo)}, {env_name(env_id)}",
+        *(seed_cell(seeds.get(seed), decimals) for seed in SEEDS),
+        scores,
+        mean_std([result.final for result in ordered], decimals),
+        minutes,
+    ]
+    return "| " + " | ".join(columns) + " |"
+
+
+def gap_line(env_id: str, algos: dict[str, dict[int, SeedResult]], decimals: int) -> str | None:
+    """The share of the task-blind-to-oracle gap each meta-RL method closes on ``env_id`` (None without both)."""
+    if not all(name in algos for name in REFERENCE_ALGOS):
+        return None
+    blind, oracle = (float(np.mean([r.score for r in algos[name].values()])) for name in REFERENCE_ALGOS)
+    seeds = "/".join(str(len(algos[name])) for name in REFERENCE_ALGOS)
+    parts = []
+    for algo in sort_algos(list(algos)):
+        if algo in REFERENCE_ALGOS or algo == "sac200":
+            continue
+        score = float(np.mean([result.score for result in algos[algo].values()]))
+        share = (score - blind) / (oracle - blind) if oracle != blind else math.nan
+        n_seeds = len(algos[algo])
+        parts.append(f"{algo_name(algo)} {share:.0%} ({n_seeds} seed{'s' if n_seeds > 1 else ''})")
+    half = (blind + oracle) / 2
+    line = (
+        f"- {env_name(env_id)}: task-blind {blind:.{decimals}f}, oracle {oracle:.{decimals}f} ({seeds} seeds), "
+        f"half the gap {half:.{decimals}f}"
+    )
+    return line + ("; " + ", ".join(parts) if parts else "") + "."
+
+
+def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
+    """The Markdown state table of ``results``, with the gap shares under it and the count of cells done."""
+    cells = collect(results, last)
+    header = (
+        f"| run | seed 0 | seed 1 | seed 2 | last {last}, mean ± std | final, mean ± std | CPU min |\n"
+        "|---|---|---|---|---|---|---|"
+    )
+    rows, gaps = [], []
+    for env_id in sort_envs(list(cells)):
+        for algo in sort_algos(list(cells[env_id])):
+            rows.append(table_row(algo, env_id, cells[env_id][algo], decimals))
+        gap = gap_line(env_id, cells[env_id], decimals)
+        if gap:
+            gaps.append(gap)
+    planned = planned_cells()
+    done = sum(seed in cells.get(env_id, {}).get(algo, {}) for algo, env_id, seed in planned)
+    footer = [
+        "",
+        f"Share of the gap from the task-blind to the oracle SAC closed (last {last}, seed means):",
+        *gaps,
+        "",
+        f"{done} of the {len(planned)} planned cells are exported (SAC-200's 12 are carried over and not counted).",
+    ]
+    return "\n".join([header, *rows, *footer])
+
+
+def replace_block(text: str, block: str, path: pathlib.Path) -> str:
+    """``text`` with the lines between the state-table markers replaced by ``block``."""
+    if text.count(START) != 1 or text.count(END) != 1 or text.index(START) > text.index(END):
+        raise SystemExit(f"{path} needs exactly one {START} line followed by one {END} line.")
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{START}\n{block}\n{END}{tail}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", nargs="?", type=pathlib.Path, default=RESULTS, help="exported run folders")
+    parser.add_argument("--last", type=int, default=5, help="evaluations averaged per seed (default 5)")
+    parser.add_argument("--write", type=pathlib.Path, help="Markdown file whose state-table block to replace")
+    args = parser.parse_args(argv)
+    try:
+        block = state_table(args.results, args.last)
+    except PlotError as error:
+        raise SystemExit(str(error)) from error
+    if args.write is None:
+        print(block)
+        return
+    args.write.write_text(replace_block(args.write.read_text(), block, args.write))
+    print(f"Wrote the state table of {args.results} into {args.write}.")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+"""The re-run's state table: per-seed scores, CPU letters, costs and gap shares read from run folders."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+import pytest
+import yaml
+
+from research.scripts import reproduction_state
+from sb3_pearl_zoo.plots.runs import PlotError
+
+ENV_ID = "SocialRL/Racer-v0"
+SLUG = "SocialRL-Racer-v0"
+
+
+def write_run(
+    results: pathlib.Path,
+    algo: str,
+    seed: int,
+    returns: list[float],
+    cpu: str | None = "AMD EPYC",
+    mean_returns: list[float] | None = None,
+    cpu_seconds: float = 600.0,
+) -> pathlib.Path:
+    """A finished run folder: one meta-test return per evaluation, equal on both of its two test tasks."""
+    run_dir = results / algo / f"{SLUG}_{seed + 1}"
+    run_dir.mkdir(parents=True)
+    config = {"algo": algo, "env_id": ENV_ID, "seed": seed, "eval": {"posterior": "product", "also": []}}
+    if cpu is not None:
+        config["resolved"] = {"cpu": cpu}
+    arrays = {"timesteps": np.arange(1, len(returns) + 1) * 1000}
+    per_task = np.repeat(np.asarray(returns, dtype=float)[:, None], 2, axis=1)
+    arrays.update(results=per_task, task_returns=per_task[:, :, None])
+    if mean_returns is not None:
+        config["eval"]["also"] = ["mean"]
+        arrays["task_returns_mean"] = np.repeat(np.asarray(mean_returns, dtype=float)[:, None], 2, axis=1)[:, :, None]
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config))
+    np.savez(run_dir / "evaluations.npz", **arrays)
+    (run_dir / "progress.csv").write_text(
+        f"time/cpu_seconds,time/time_elapsed\n{cpu_seconds / 2},{cpu_seconds}\n{cpu_seconds},{cpu_seconds * 2}\n"
+    )
+    return run_dir
+
+
+@pytest.fixture
+def results(tmp_path: pathlib.Path) -> pathlib.Path:
+    """RBF-PEARL with two seeds (one on each CPU kind) and one seed each of the two references."""
+    write_run(tmp_path, "rbf_pearl", 0, [0.0, 50.0, 60.0], cpu="Intel(R) Xeon(R) Processor", mean_returns=[0, 40, 50])
+    write_run(tmp_path, "rbf_pearl", 1, [0.0, 60.0, 70.0], mean_returns=[0, 50, 60], cpu_seconds=1200.0)
+    write_run(tmp_path, "blind_sac", 0, [10.0, 40.0, 40.0])
+    write_run(tmp_path, "oracle_sac", 0, [10.0, 80.0, 80.0])
+    return tmp_path
+
+
+def test_rows_give_each_seed_its_score_estimate_cpu_and_cost(results):
+    table = reproduction_state.state_table(results, last=2)
+    rows = {line.split(" | ")[0].removeprefix("| "): line for line in table.splitlines() if line.startswith("| ")}
+    # Seed 0: last 2 of [0, 50, 60] is 55 (mean estimate 45) on the Xeon; seed 1: 65 (55) on the EPYC.
+    assert rows["RBF-PEARL, Racer"] == (
+        "| RBF-PEARL, Racer | 55.0 (45.0) X | 65.0 (55.0) E | - | 60.0 ± 5.0 (50.0 ± 5.0) | 65.0 ± 5.0 "
+        "| 10.0 X, 20.0 E |"
+    )
+    assert rows["Task-blind SAC, Racer"] == "| Task-blind SAC, Racer | 40.0 E | - | - |  |  | 10.0 E |"
+
+
+def test_the_gap_share_is_the_closed_form_of_the_seed_means(results):
+    table = reproduction_state.state_table(results, last=2)
+    # (60 - 40) / (80 - 40) = 50 %; half the gap is 60.
+    assert "- Racer: task-blind 40.0, oracle 80.0 (1/1 seeds), half the gap 60.0; RBF-PEARL 50% (2 seeds)." in table
+    assert table.endswith("4 of the 96 planned cells are exported (SAC-200's 12 are carried over and not counted).")
+
+
+def test_noted_cpus_fill_in_runs_that_did_not_record_one_and_must_agree(results):
+    write_run(results, "blind_sac", 1, [40.0], cpu=None)
+    assert "| 40.0 E | 40.0 ? |" in reproduction_state.state_table(results, last=1)
+    (results / "cpus.yml").write_text("blind_sac/SocialRL-Racer-v0_2: Intel(R) Xeon(R) Processor\n")
+    assert "| 40.0 E | 40.0 X |" in reproduction_state.state_table(results, last=1)
+    (results / "cpus.yml").write_text("blind_sac/SocialRL-Racer-v0_1: Intel(R) Xeon(R) Processor\n")
+    with pytest.raises(PlotError, match=r"records CPU 'AMD EPYC', but cpus\.yml notes"):
+        reproduction_state.state_table(results, last=1)
+    (results / "cpus.yml").write_text("blind_sac/SocialRL-Racer-v0_9: AMD EPYC\n")
+    with pytest.raises(PlotError, match=r"names run folders that .* does not hold: blind_sac/SocialRL-Racer-v0_9"):
+        reproduction_state.state_table(results, last=1)
+
+
+def test_a_repeated_seed_is_an_error_not_a_silent_choice(results):
+    run_dir = write_run(results, "oracle_sac", 1, [80.0])
+    config = yaml.safe_load((run_dir / "config.yml").read_text())
+    (run_dir / "config.yml").write_text(yaml.safe_dump({**config, "seed": 0}))
+    with pytest.raises(PlotError, match="repeats seed 0 of oracle_sac"):
+        reproduction_state.state_table(results, last=1)
+
+
+def test_write_replaces_only_the_marked_block(results, tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"before\n{reproduction_state.START}\nold table\n{reproduction_state.END}\nafter\n")
+    reproduction_state.main([str(results), "--last", "2", "--write", str(readme)])
+    text = readme.read_text()
+    assert text.startswith(f"before\n{reproduction_state.START}\n| run |") and text.endswith(
+        f"{reproduction_state.END}\nafter\n"
+    )
+    assert "old table" not in text
+    readme.write_text("no markers\n")
+    with pytest.raises(SystemExit, match="needs exactly one"):
+        reproduction_state.main([str(results), "--last", "2", "--write", str(readme)])
