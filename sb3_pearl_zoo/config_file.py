@@ -83,6 +83,20 @@ def record_resolved(run_dir: pathlib.Path, model: Any) -> None:
     write_config_content(run_dir, content)
 
 
+def record_resume_cpu(run_dir: pathlib.Path) -> None:
+    """Note in ``config.yml`` (``resolved.resumed_on``) the CPU of a resume that runs on another kind of CPU
+    than the run started on: from there the run is no longer the one its seed gives on either kind."""
+    path = run_dir / CONFIG_FILE
+    with path.open() as file:
+        content = yaml.safe_load(file)
+    resolved = content.setdefault("resolved", {})
+    cpu, resumed_on = this_cpu(), list(resolved.get("resumed_on") or [])
+    if cpu == resolved.get("cpu") or cpu in resumed_on:
+        return
+    resolved["resumed_on"] = [*resumed_on, cpu]
+    write_config_content(run_dir, content)
+
+
 def read_config(run_dir: str | pathlib.Path) -> RunConfig:
     """The :class:`RunConfig` stored in a run folder's ``config.yml``."""
     path = pathlib.Path(run_dir) / CONFIG_FILE

@@ -30,6 +30,7 @@ from sb3_pearl.common.atomic_files import partial_path, replaced_on_success, sav
 from sb3_pearl.maml_ppo import MAMLPPO
 from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
 from sb3_pearl.rl2 import RL2
+from sb3_pearl_zoo import config_file
 from sb3_pearl_zoo.experiment import (
     find_run,
     is_finished,
@@ -327,6 +328,8 @@ def test_resume_continues_where_the_killed_run_stopped(tmp_path):
     assert (killed / "checkpoint" / "model.zip").is_file() and not (killed / "model.zip").exists()
     assert PEARL.load(killed / "checkpoint" / "model.zip").n_iterations == 3
     resume(killed, verbose=0)
+    # A resume on the CPU the run started on notes nothing; the run stays the one its seed gives there.
+    assert "resumed_on" not in yaml.safe_load((killed / "config.yml").read_text())["resolved"]
 
     # The counters continue, and with the restored random states the resumed run is the uninterrupted one.
     assert_same_run(killed, straight)
@@ -418,3 +421,17 @@ def test_export_copies_the_small_files_of_finished_runs_once(tmp_path):
     exported = tmp_path / "results" / "sac200" / "SocialRL-PointRobot-v0_1"
     assert sorted(path.name for path in exported.iterdir()) == ["config.yml", "evaluations.npz", "progress.csv"]
     assert export(tmp_path / "runs", tmp_path / "results")[0] == []  # already there
+
+
+def test_a_resume_on_another_kind_of_cpu_is_noted_once(tmp_path, monkeypatch):
+    config = tiny_config("oracle_sac")
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    write_config(run_dir, config, ["train.py"])
+    started_on = yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]["cpu"]
+    monkeypatch.setattr(config_file, "this_cpu", lambda: "Other CPU")
+    config_file.record_resume_cpu(run_dir)
+    config_file.record_resume_cpu(run_dir)  # a second resume there adds nothing
+    resolved = yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]
+    assert resolved == {"cpu": started_on, "resumed_on": ["Other CPU"]}
+    assert same_config(read_config(run_dir), config), "the note does not change which cell the run is"

@@ -259,6 +259,7 @@ def test_auto_precision_is_recorded_resolved_and_each_iteration_logs_its_time_sp
     assert content["hyperparams"]["precision"] == "auto", "the request, so that a sweep finds its cell"
     assert content["resolved"]["precision"] == PEARL.load(run_dir / "model.zip").precision
     assert content["resolved"]["precision"] in ("fp32", "bf16") and content["resolved"]["precision_reason"]
+    assert content["resolved"]["cpu"] == this_cpu(), "the precision joins the CPU that write_config recorded"
     assert content["n_envs"] == 5 and PEARL.load(run_dir / "model.zip").n_envs == 5
     progress = np.genfromtxt(run_dir / "progress.csv", delimiter=",", names=True, deletechars="")
     for phase in ("collect", "train", "eval"):
