@@ -23,13 +23,16 @@ def write_run(
     cpu: str | None = "AMD EPYC",
     mean_returns: list[float] | None = None,
     cpu_seconds: float = 600.0,
+    number: int | None = None,
+    resumed_on: list[str] | None = None,
 ) -> pathlib.Path:
-    """A finished run folder: one meta-test return per evaluation, equal on both of its two test tasks."""
-    run_dir = results / algo / f"{SLUG}_{seed + 1}"
+    """A finished run folder (``<slug>_<number>``, by default seed + 1): one meta-test return per
+    evaluation, equal on both of its two test tasks."""
+    run_dir = results / algo / f"{SLUG}_{seed + 1 if number is None else number}"
     run_dir.mkdir(parents=True)
     config = {"algo": algo, "env_id": ENV_ID, "seed": seed, "eval": {"posterior": "product", "also": []}}
     if cpu is not None:
-        config["resolved"] = {"cpu": cpu}
+        config["resolved"] = {"cpu": cpu, **({"resumed_on": resumed_on} if resumed_on else {})}
     arrays = {"timesteps": np.arange(1, len(returns) + 1) * 1000}
     per_task = np.repeat(np.asarray(returns, dtype=float)[:, None], 2, axis=1)
     arrays.update(results=per_task, task_returns=per_task[:, :, None])
@@ -69,7 +72,10 @@ def test_the_gap_share_is_the_closed_form_of_the_seed_means(results):
     table = reproduction_state.state_table(results, last=2)
     # (60 - 40) / (80 - 40) = 50 %; half the gap is 60.
     assert "- Racer: task-blind 40.0, oracle 80.0 (1/1 seeds), half the gap 60.0; RBF-PEARL 50% (2 seeds)." in table
-    assert table.endswith("4 of the 96 planned cells are exported (SAC-200's 12 are carried over and not counted).")
+    planned = len(reproduction_state.planned_cells())
+    assert table.endswith(
+        f"4 of the {planned} planned cells are exported (SAC-200's 0 runs are carried over and not counted)."
+    )
 
 
 def test_noted_cpus_fill_in_runs_that_did_not_record_one_and_must_agree(results):
@@ -83,14 +89,45 @@ def test_noted_cpus_fill_in_runs_that_did_not_record_one_and_must_agree(results)
     (results / "cpus.yml").write_text("blind_sac/SocialRL-Racer-v0_9: AMD EPYC\n")
     with pytest.raises(PlotError, match=r"names run folders that .* does not hold: blind_sac/SocialRL-Racer-v0_9"):
         reproduction_state.state_table(results, last=1)
+    (results / "cpus.yml").write_text("blind_sac/SocialRL-Racer-v0_2: [unclosed\n")
+    with pytest.raises(PlotError, match=r"cpus\.yml is not valid YAML"):
+        reproduction_state.state_table(results, last=1)
 
 
 def test_a_repeated_seed_is_an_error_not_a_silent_choice(results):
     run_dir = write_run(results, "oracle_sac", 1, [80.0])
     config = yaml.safe_load((run_dir / "config.yml").read_text())
     (run_dir / "config.yml").write_text(yaml.safe_dump({**config, "seed": 0}))
-    with pytest.raises(PlotError, match="repeats seed 0 of oracle_sac"):
+    with pytest.raises(PlotError, match="not seeds of one finished cell: Oracle SAC: seed 0 appears 2 times"):
         reproduction_state.state_table(results, last=1)
+
+
+def test_a_seed_without_a_column_is_an_error(results):
+    write_run(results, "oracle_sac", 3, [80.0, 80.0])
+    with pytest.raises(PlotError, match=r"has seed 3; the state table has columns for seeds 0, 1, 2 only"):
+        reproduction_state.state_table(results, last=1)
+
+
+def test_sac200_levels_seeds_from_config_and_a_resume_on_another_cpu_kind(results):
+    # SAC-200 evaluates once; it is scored whatever --last is, and is no meta-RL method to set against the gap.
+    write_run(results, "sac200", 0, [30.0], number=7)
+    write_run(results, "sac200", 2, [50.0], number=3, resumed_on=["Intel(R) Xeon(R) Processor"])
+    write_run(results, "rbf_pearl", 2, [0.0, 70.0, 80.0], mean_returns=[0, 60, 70])
+    table = reproduction_state.state_table(results, last=2)
+    assert "| SAC-200, Racer | 30.0 E | - | 50.0 E+X | 40.0 ± 10.0 | 40.0 ± 10.0 | 10.0 E, 10.0 E+X |" in table
+    assert (
+        "| RBF-PEARL, Racer | 55.0 (45.0) X | 65.0 (55.0) E | 75.0 (65.0) E | 65.0 ± 8.2 (55.0 ± 8.2) | 70.0 ± 8.2 |"
+        in table
+    )
+    assert "RBF-PEARL 62% (3 seeds)." in table and "SAC-200 " not in table.split("seed means):")[1]
+    assert "(SAC-200's 2 runs are carried over and not counted)" in table
+
+
+def test_an_oracle_level_with_the_blind_sac_has_no_gap_share(tmp_path):
+    write_run(tmp_path, "rbf_pearl", 0, [50.0])
+    write_run(tmp_path, "blind_sac", 0, [40.0])
+    write_run(tmp_path, "oracle_sac", 0, [40.0])
+    assert "RBF-PEARL n/a (oracle = task-blind) (1 seed)." in reproduction_state.state_table(tmp_path, last=1)
 
 
 def test_write_replaces_only_the_marked_block(results, tmp_path):
@@ -105,3 +142,12 @@ def test_write_replaces_only_the_marked_block(results, tmp_path):
     readme.write_text("no markers\n")
     with pytest.raises(SystemExit, match="needs exactly one"):
         reproduction_state.main([str(results), "--last", "2", "--write", str(readme)])
+    with pytest.raises(SystemExit, match="does not exist; --write replaces the state-table block"):
+        reproduction_state.main([str(results), "--last", "2", "--write", str(tmp_path / "missing.md")])
+
+
+def test_a_cell_whose_runs_differ_in_settings_is_refused(results):
+    # A seed scored without the mean estimate is another configuration: its cell is not averaged.
+    write_run(results, "rbf_pearl", 2, [0.0, 70.0, 80.0])
+    with pytest.raises(PlotError, match=r"rbf_pearl/SocialRL-Racer-v0_3 differs from .* in eval\.also"):
+        reproduction_state.state_table(results, last=2)

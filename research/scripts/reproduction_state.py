@@ -9,18 +9,18 @@ table from the run folders themselves:
 
 One row per algorithm and env with a finished seed: each seed's mean meta-test return over the last
 ``--last`` evaluations (PEARL variants: the run's own z estimate, in brackets the paper's mean estimate when
-the run also scored it), the CPU the seed ran on (X an Intel Xeon, E an AMD EPYC, ? not recorded; for runs made before
-every run recorded it, the one noted in the results folder's ``cpus.yml``), mean ±
-std over the seeds of that score and of the final evaluation's, and each seed's CPU minutes. Under the
-table, per env, the share of the task-blind-to-oracle gap that each meta-RL method closes, from the
-seed means of the same score. ``--write`` replaces the lines between ``<!-- state-table:start -->`` and
-``<!-- state-table:end -->`` of a Markdown file; the prose around them stays the author's.
+the run also scored it) and the CPU it ran on (X an Intel Xeon, E an AMD EPYC, ? not recorded, E+X started
+on one and resumed on the other; runs made before every run recorded its CPU take the one noted in the
+results folder's ``cpus.yml``); then mean ± std over the seeds of that score and of the final evaluation's,
+and each seed's CPU minutes. Under the table, per env, the share of the task-blind-to-oracle gap that each
+meta-RL method closes, from the seed means of the same score. ``--write`` replaces the lines between
+``<!-- state-table:start -->`` and ``<!-- state-table:end -->`` of a Markdown file; the prose around
+them stays the author's.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import pathlib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,9 +34,11 @@ from sb3_pearl_zoo.plots.runs import (
     PEARL_ALGOS,
     PlotError,
     algo_name,
+    cell_problems,
     env_name,
     load_config,
     load_evaluations,
+    require_file,
     run_folders,
     slug_env_id,
     sort_algos,
@@ -63,6 +65,7 @@ class SeedResult:
     final: float
     cpu: str
     cpu_minutes: float
+    wall_clock: bool = False  # whether part of the run logged only wall-clock time, not CPU time
 
 
 def noted_cpus(results: pathlib.Path) -> dict[str, str]:
@@ -70,7 +73,10 @@ def noted_cpus(results: pathlib.Path) -> dict[str, str]:
     path = results / NOTED_CPUS_FILE
     if not path.is_file():
         return {}
-    noted = yaml.safe_load(path.read_text()) or {}
+    try:
+        noted = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise PlotError(f"{path} is not valid YAML: {error}") from error
     if not isinstance(noted, dict) or not all(isinstance(value, str) for value in noted.values()):
         raise PlotError(f"{path} must map '<algo>/<run folder>' to a CPU model name, got {noted!r}.")
     unknown = sorted(key for key in noted if not (results / key / "config.yml").is_file())
@@ -86,46 +92,61 @@ def cpu_letter(name: str | None) -> str:
     return next((letter for part, letter in CPU_LETTERS.items() if part in name), name)
 
 
-def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str | None:
-    """The run's CPU: its own ``resolved.cpu``, else the one noted for it; both must agree if both exist."""
-    recorded = (config.get("resolved") or {}).get("cpu")
+def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str:
+    """The run's CPU letter: its own ``resolved.cpu``, else the one noted for it (both must agree if both
+    exist), joined by ``+`` to those of resumes on other kinds of CPU (``resolved.resumed_on``)."""
+    resolved = config.get("resolved") or {}
+    recorded = resolved.get("cpu")
     key = f"{run_dir.parent.name}/{run_dir.name}"
     if recorded and key in noted and noted[key] != recorded:
         raise PlotError(f"{run_dir} records CPU {recorded!r}, but {NOTED_CPUS_FILE} notes {noted[key]!r} for it.")
-    return recorded or noted.get(key)
+    names = [recorded or noted.get(key), *(resolved.get("resumed_on") or [])]
+    return "+".join(cpu_letter(name) for name in names)
 
 
 def seed_result(run_dir: pathlib.Path, algo: str, last: int, noted: dict[str, str] | None = None) -> SeedResult:
     """Read one run folder's scores, CPU and CPU minutes (``noted``: CPUs of runs that did not record theirs)."""
     config = load_config(run_dir)
+    seed = config.get("seed")
+    if not isinstance(seed, int) or seed not in SEEDS:
+        raise PlotError(
+            f"{run_dir / 'config.yml'} has seed {seed!r}; the state table has columns for seeds "
+            f"{', '.join(map(str, SEEDS))} only."
+        )
     own = load_evaluations(run_dir, algo)
     mean_estimate = None
     if algo in PEARL_ALGOS and "mean" in ((config.get("eval") or {}).get("also") or []):
         mean_estimate = float(final_scores([load_evaluations(run_dir, algo, posterior="mean")], last).mean())
+    require_file(run_dir / "progress.csv", "the run's CPU minutes come from its progress.csv")
+    compute = run_compute(run_dir)
     return SeedResult(
-        seed=int(config["seed"]),
+        seed=seed,
         score=float(final_scores([own], last).mean()),
         mean_estimate=mean_estimate,
         final=float(final_scores([own], 1).mean()),
-        cpu=cpu_letter(run_cpu(run_dir, config, noted or {})),
-        cpu_minutes=run_compute(run_dir).seconds / 60,
+        cpu=run_cpu(run_dir, config, noted or {}),
+        cpu_minutes=compute.seconds / 60,
+        wall_clock=not compute.is_cpu,
     )
 
 
 def collect(results: pathlib.Path, last: int) -> dict[str, dict[str, dict[int, SeedResult]]]:
-    """``{env id: {algorithm: {seed: result}}}`` of every run folder under ``results``."""
+    """``{env id: {algorithm: {seed: result}}}`` of every run folder under ``results``.
+
+    The runs of one cell must be seeds of one configuration, finished, with finite scores (the checks of
+    ``plots table``); otherwise the error lists what is wrong.
+    """
     cells: dict[str, dict[str, dict[int, SeedResult]]] = {}
     noted = noted_cpus(results)
     for (algo, slug), run_dirs in run_folders(results).items():
         env_id = slug_env_id(slug, run_dirs[0])
-        seeds = cells.setdefault(env_id, {}).setdefault(algo, {})
-        for run_dir in run_dirs:
-            result = seed_result(run_dir, algo, last, noted)
-            if result.seed in seeds:
-                raise PlotError(
-                    f"{run_dir} repeats seed {result.seed} of {algo} on {env_id}; keep one run per seed in {results}."
-                )
-            seeds[result.seed] = result
+        problems = cell_problems(algo, [load_evaluations(run_dir, algo) for run_dir in run_dirs])
+        if problems:
+            raise PlotError(
+                f"The runs of {algo} on {env_id} are not seeds of one finished cell: " + "; ".join(problems)
+            )
+        results_by_seed = [seed_result(run_dir, algo, last, noted) for run_dir in run_dirs]
+        cells.setdefault(env_id, {})[algo] = {result.seed: result for result in results_by_seed}
     return cells
 
 
@@ -151,7 +172,9 @@ def table_row(algo: str, env_id: str, seeds: dict[int, SeedResult], decimals: in
     mean_estimates = [result.mean_estimate for result in ordered if result.mean_estimate is not None]
     if scores and len(mean_estimates) == len(ordered):
         scores += f" ({mean_std(mean_estimates, decimals)})"
-    minutes = ", ".join(f"{result.cpu_minutes:.1f} {result.cpu}" for result in ordered)
+    minutes = ", ".join(
+        f"{result.cpu_minutes:.1f}{' (wall)' if result.wall_clock else ''} {result.cpu}" for result in ordered
+    )
     columns = [
         f"{algo_name(algo)}, {env_name(env_id)}",
         *(seed_cell(seeds.get(seed), decimals) for seed in SEEDS),
@@ -173,9 +196,9 @@ def gap_line(env_id: str, algos: dict[str, dict[int, SeedResult]], decimals: int
         if algo in REFERENCE_ALGOS or algo == "sac200":
             continue
         score = float(np.mean([result.score for result in algos[algo].values()]))
-        share = (score - blind) / (oracle - blind) if oracle != blind else math.nan
+        share = f"{(score - blind) / (oracle - blind):.0%}" if oracle != blind else "n/a (oracle = task-blind)"
         n_seeds = len(algos[algo])
-        parts.append(f"{algo_name(algo)} {share:.0%} ({n_seeds} seed{'s' if n_seeds > 1 else ''})")
+        parts.append(f"{algo_name(algo)} {share} ({n_seeds} seed{'s' if n_seeds > 1 else ''})")
     half = (blind + oracle) / 2
     line = (
         f"- {env_name(env_id)}: task-blind {blind:.{decimals}f}, oracle {oracle:.{decimals}f} ({seeds} seeds), "
@@ -200,12 +223,14 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
             gaps.append(gap)
     planned = planned_cells()
     done = sum(seed in cells.get(env_id, {}).get(algo, {}) for algo, env_id, seed in planned)
+    carried = sum(len(algos.get("sac200", {})) for algos in cells.values())
     footer = [
         "",
         f"Share of the gap from the task-blind to the oracle SAC closed (last {last}, seed means):",
         *gaps,
         "",
-        f"{done} of the {len(planned)} planned cells are exported (SAC-200's 12 are carried over and not counted).",
+        f"{done} of the {len(planned)} planned cells are exported (SAC-200's {carried} runs are carried over and "
+        "not counted).",
     ]
     return "\n".join([header, *rows, *footer])
 
@@ -232,6 +257,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.write is None:
         print(block)
         return
+    if not args.write.is_file():
+        raise SystemExit(f"{args.write} does not exist; --write replaces the state-table block of a Markdown file.")
     args.write.write_text(replace_block(args.write.read_text(), block, args.write))
     print(f"Wrote the state table of {args.results} into {args.write}.")
 
