@@ -4,6 +4,7 @@ overrides and train.py's options, with every value checked before a run folder e
 from __future__ import annotations
 
 import inspect
+import numbers
 import pathlib
 from collections.abc import Sequence
 from typing import Any
@@ -17,6 +18,7 @@ from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.checkpoints import MODEL_FILE
 from sb3_pearl_zoo.config_file import read_config
 from sb3_pearl_zoo.hyperparams import (
+    DEFAULT_KEY,
     RUN_KEYS,
     ConfigError,
     check_keys,
@@ -31,6 +33,7 @@ from sb3_pearl_zoo.run_config import RunConfig
 # Shipped with the package (sb3_pearl_zoo/hyperparams is the repository's hyperparams/ in a source checkout).
 HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parent / "hyperparams"
 DEVICES = ("auto", "cpu", "cuda")
+MAX_SEED = 2**32 - 1  # numpy's seeding range
 # Constructor arguments that train.py sets itself; in a hyperparameter file they are an error.
 SET_BY_TRAIN_PY = {
     "env": "the env comes from --env",
@@ -63,6 +66,18 @@ def check_env_id(env_id: str) -> None:
             f"Unknown env id {env_id!r} ({error}); this package registers: {ours} (or register your own "
             "env with the task protocol)."
         ) from error
+
+
+def check_entry_names(content: dict[str, Any], path: pathlib.Path) -> None:
+    """Raise a :class:`ConfigError` if an entry of a user's hyperparameter file is neither ``default`` nor a
+    registered env id: a misspelt id would otherwise be skipped, and the run train on ``default`` alone."""
+    unknown = [key for key in content if key != DEFAULT_KEY and key not in gym.registry]
+    if unknown:
+        raise ConfigError(
+            f"{path} has entries that are neither 'default' nor a registered env id: {', '.join(map(repr, unknown))}. "
+            "Each entry is 'default' or an env id (gymnasium's registry: this package's SocialRL/... envs, or "
+            "your own, registered before train.py reads the file)."
+        )
 
 
 def constructor_defaults(algo: str) -> dict[str, Any]:
@@ -135,6 +150,8 @@ def resolve_config(
     spec = check_algo(algo)
     algo = spec.name
     check_env_id(env_id)
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"seed must be an integer from 0 to {MAX_SEED} (numpy's and torch's range), got {seed!r}.")
     positive_int("n_explore_steps", n_explore_steps)
     if device not in DEVICES:
         raise ConfigError(f"Unknown device {device!r}; allowed: {', '.join(DEVICES)}.")
@@ -151,7 +168,15 @@ def resolve_config(
         )
     default_path = HYPERPARAMS_DIR / f"{spec.hyperparams_file}.yml"
     path = pathlib.Path(conf_file) if conf_file is not None else default_path
-    hyperparams = resolve_entry(read_hyperparams_file(path), env_id, scale, source=str(path))
+    content = read_hyperparams_file(path)
+    if conf_file is not None:
+        check_entry_names(content, path)
+    hyperparams = resolve_entry(content, env_id, scale, source=str(path))
+    for key, given in (("n_timesteps", n_timesteps), ("eval_freq", eval_freq)):
+        if given is not None and key in (overrides or {}):
+            raise ConfigError(
+                f"{key} is given twice, as an option ({given}) and in -params ({overrides[key]!r}); give it once."
+            )
     hyperparams = merge(hyperparams, overrides or {})
     for key, reason in SET_BY_TRAIN_PY.items():
         if key in hyperparams:

@@ -38,8 +38,9 @@ Check = Callable[[RunConfig, gym.Env, dict[str, Any]], None]
 
 
 def check_pearl(config: RunConfig, env: gym.Env, kwargs: dict[str, Any]) -> None:
-    """Built whole (networks included, small), so that a bad policy argument fails here."""
-    PEARL(env=DummyVecEnv([lambda: env]), **kwargs)
+    """Built whole (networks included, small), so that a bad policy argument fails here, and asked whether
+    ``n_timesteps`` reaches past the initial collection."""
+    PEARL(env=DummyVecEnv([lambda: env]), **kwargs).check_learn_budget(config.n_timesteps)
 
 
 def check_without_networks(algorithm: type) -> Check:

@@ -120,8 +120,9 @@ def print_status(cells: list[tuple[RunConfig, str]], log_folder: str) -> None:
         counts[state] += 1
         where = f" -> {run_dir}" if run_dir is not None else ""
         print(f"{state:<10} {config.algo} {config.env_id}{grid_label} seed {config.seed}{where}")
+    absent = "" if pathlib.Path(log_folder).is_dir() else " (the folder does not exist yet)"
     print(
-        f"{len(cells)} cells in {log_folder}: {counts['finished']} finished, "
+        f"{len(cells)} cells in {log_folder}{absent}: {counts['finished']} finished, "
         f"{counts['unfinished']} unfinished, {counts['missing']} missing."
     )
 
@@ -173,6 +174,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.cpus_per_run < 1:
         parser.exit(2, f"sweep.py: error: --cpus-per-run must be >= 1, got {args.cpus_per_run}.\n")
+    if args.num_cpus is not None and args.num_cpus < 1:
+        parser.exit(2, f"sweep.py: error: --num-cpus must be >= 1, got {args.num_cpus}.\n")
+    if args.num_cpus is not None and args.address is not None:
+        parser.exit(2, "sweep.py: error: --num-cpus sizes a local Ray; a cluster (--address) has its own CPUs.\n")
     try:
         overrides = parse_overrides(args.hyperparams)
         grid = parse_grid(args.grid)
@@ -197,6 +202,10 @@ def main(argv: list[str] | None = None) -> int:
         ]
     except ConfigError as error:
         parser.exit(2, f"sweep.py: error: {error}\n")
+    labels = [f"{config.algo} {config.env_id}{grid_label} seed {config.seed}" for config, grid_label in cells]
+    repeated = sorted({label for label in labels if labels.count(label) > 1})
+    if repeated:
+        parser.exit(2, f"sweep.py: error: the grid names these cells more than once: {'; '.join(repeated)}.\n")
     if args.status:
         print_status(cells, args.log_folder)
         return 0

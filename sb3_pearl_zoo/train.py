@@ -19,6 +19,7 @@ import torch as th
 
 from sb3_pearl.common.tasks import TaskProtocolError
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
+from sb3_pearl.pearl.precision import PRECISIONS
 from sb3_pearl_zoo.experiment import ALGORITHMS, DEVICES, read_config, resolve_config, resume, run
 from sb3_pearl_zoo.hyperparams import SCALES, ConfigError, add_overrides_argument, parse_overrides
 from sb3_pearl_zoo.registry import ALGOS, ALIASES
@@ -64,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_overrides_argument(parser)
     parser.add_argument("-c", "--conf-file", help="hyperparameter file instead of hyperparams/<algo>.yml")
     parser.add_argument(
-        "--precision", choices=["fp32", "bf16"], help="PEARL: precision of the gradient steps (the YAML key precision)"
+        "--precision",
+        choices=PRECISIONS,
+        help="PEARL: precision of the gradient steps (the YAML key precision; auto: bf16 only where it is faster)",
     )
     parser.add_argument("--device", choices=DEVICES, help="torch device (default auto)")
     parser.add_argument("--progress", action="store_true", help="show a progress bar (tqdm and rich)")
@@ -146,6 +149,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("--algo and --env are required (or --resume RUN_DIR).")
         overrides = parse_overrides(args.hyperparams)
         if args.precision is not None:
+            if "precision" in overrides:
+                raise ConfigError(
+                    f"precision is given twice, as --precision {args.precision} and in -params "
+                    f"({overrides['precision']!r}); give it once."
+                )
             overrides["precision"] = args.precision
         config = resolve_config(
             args.algo,

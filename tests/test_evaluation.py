@@ -112,6 +112,11 @@ def test_batched_meta_test_gives_the_sequential_returns(trained_model, posterior
         np.testing.assert_array_equal(batched[1], sequential[1])
 
 
+def test_a_meta_test_without_tasks_is_refused(trained_model):
+    with pytest.raises(ValueError, match="tasks is empty: a meta-test needs at least one task"):
+        evaluate_meta(trained_model, gym.make(POINT), [])
+
+
 def test_estimates_of_one_exploration_share_it_and_online_follows_the_posterior(trained_model):
     vec_env = make_vec_env(POINT, n_envs=3)
     for index, task in enumerate(trained_model.test_tasks[:3]):

@@ -236,6 +236,35 @@ def test_cli_table_rejects_a_last_below_one(logdir, capsys):
     assert "--last must be >= 1 meta-tests, got 0." in capsys.readouterr().err
 
 
+def test_cli_refuses_a_figure_format_matplotlib_does_not_write(logdir, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        plots.main(["curves", str(logdir), "--env", POINT, "-o", str(tmp_path / "curves.foo")])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert "'foo' is not one matplotlib writes; use one of" in error and ".png" in error
+    assert not (tmp_path / "curves.foo").exists()
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (lambda run: (run / "evaluations.npz").write_bytes(b"not a zip"), "is not a readable .npz archive of arrays"),
+        (
+            lambda run: np.savez(run / "evaluations.npz", timesteps=np.array([1]), results=np.array([[None]])),
+            "is not a readable .npz archive of arrays",
+        ),
+        (lambda run: (run / "config.yml").write_text("seed: [1,\n"), "config.yml is not valid YAML"),
+    ],
+)
+def test_cli_names_a_damaged_run_file(logdir, capsys, damage, message):
+    damage(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_2")
+    with pytest.raises(SystemExit) as exit_info:
+        plots.main(["table", str(logdir), "--envs", RACER])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert message in error and f"{plots.env_slug(RACER)}_2" in error
+
+
 def test_cli_writes_a_png(logdir, tmp_path):
     output = tmp_path / "figures" / "curves.png"
     command = [sys.executable, "-m", "sb3_pearl_zoo.plots", "curves", str(logdir), "--env", POINT, "-o", str(output)]

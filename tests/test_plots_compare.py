@@ -110,6 +110,11 @@ def test_parse_pair_resolves_aliases_and_refuses_bad_text():
             parse_pair(text)
     with pytest.raises(PlotError, match="more than once: rbf_pearl:mlp_pearl"):
         parse_pairs(["rbf_pearl:pearl", "rbf_pearl:mlp_pearl"])
+    # A misspelt name is an error, not a pair dropped for lack of runs.
+    with pytest.raises(
+        PlotError, match=r"Unknown algorithm 'rbf_perl' in the pair 'rbf_perl:sac200'; allowed: .*mlp_pearl"
+    ):
+        parse_pairs(["rbf_pearl:mlp_pearl", "rbf_perl:sac200"])
 
 
 def test_report_separates_clearly_different_algorithms_and_writes_json(tmp_path):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch as th
 from conftest import parameters_of, tiny_pearl_kwargs, tiny_rl2
+from stable_baselines3 import SAC
 
 from sb3_pearl import PEARL
 from sb3_pearl.maml_ppo import MAMLPPO
@@ -111,6 +112,32 @@ def test_loading_with_different_spaces_is_an_error(tmp_path, point_env):
     wider.observation_space = wider.unwrapped.observation_space
     with pytest.raises(ValueError, match="Observation spaces do not match"):
         PEARL.load(tmp_path / "model", env=wider)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"foo": 1}, r"unknown argument\(s\) foo; allowed: meta_batch_size, batch_size,"),
+        ({"kl_lambda": -1.0}, "kl_lambda must be a finite number >= 0"),
+        ({"precision": "fp16"}, "precision must be"),
+        ({"latent_dim": 7}, r"latent_dim shape\(s\) the saved networks or tasks and cannot change on load"),
+    ],
+)
+def test_load_refuses_arguments_the_constructor_would_refuse(tmp_path, point_env, kwargs, message):
+    PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs()).save(tmp_path / "model")
+    with pytest.raises(ValueError, match=message):
+        PEARL.load(tmp_path / "model", env=point_env, **kwargs)
+    assert PEARL.load(tmp_path / "model", env=point_env, kl_lambda=0.5).kl_lambda == 0.5
+
+
+def test_load_names_files_that_are_no_pearl_model(tmp_path, point_env):
+    (tmp_path / "text.zip").write_text("not a zip")
+    with pytest.raises(ValueError, match=r"text\.zip is not a model zip saved by PEARL\.save"):
+        PEARL.load(tmp_path / "text.zip")
+    sac = SAC("MlpPolicy", point_env, buffer_size=100)
+    sac.save(tmp_path / "sac.zip")
+    with pytest.raises(ValueError, match=r"sac.zip is not a PEARL model: its data has no latent_dim.*SAC.load"):
+        PEARL.load(tmp_path / "sac.zip")
 
 
 # -- RL2 --------------------------------------------------------------------------------------------------

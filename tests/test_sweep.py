@@ -74,6 +74,38 @@ def test_bad_grid_fails_before_anything_runs(tmp_path):
     assert not (tmp_path / "logs").exists()
 
 
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--seeds", "0", "0"], "names these cells more than once: sac200 SocialRL/PointRobot-v0 seed 0"),
+        (["--num-cpus", "0"], "--num-cpus must be >= 1, got 0"),
+        (["--num-cpus", "2", "--address", "ray://head:10001"], "a cluster (--address) has its own CPUs"),
+        (["--seeds", "-1"], "seed must be an integer from 0 to 4294967295 (numpy's and torch's range), got -1"),
+    ],
+)
+def test_bad_grid_options_fail_before_anything_runs(tmp_path, options, message):
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "-f", "logs", "-n", "40", *options,
+        "-params", *TINY_SAC200,
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert not (tmp_path / "logs").exists()
+
+
+def test_status_says_when_the_log_folder_does_not_exist(tmp_path):
+    result = sweep(
+        "--algos", "sac200", "--envs", "SocialRL/PointRobot-v0", "--seeds", "0", "-f", "no_such_logs", "-n", "40",
+        "--status", "-params", *TINY_SAC200,
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert (
+        result.stdout.splitlines()[-1]
+        == "1 cells in no_such_logs (the folder does not exist yet): 0 finished, 0 unfinished, 1 missing."
+    )
+
+
 def test_a_repeated_params_option_adds_its_items(tmp_path):
     """Two -params options count both (argparse's default would keep only the last one's items)."""
     result = sweep(

@@ -197,6 +197,24 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
         (["--resume", "somewhere", "--algo", "pearl"], "somewhere is not a run folder"),
         (["--resume", "no/such/run"], "is not a run folder"),
         (["--algo", "pearl", "--env", ENV_ID, "-c", "missing.yml"], "missing.yml does not exist"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-n", "10"],
+            "learn(10) would end within the initial collection (8000 steps",
+        ),
+        (["--algo", "pearl", "--env", ENV_ID, "--seed", "-1"], "seed must be an integer from 0 to 4294967295"),
+        (["--algo", "pearl", "--env", ENV_ID, "--seed", str(2**32)], "seed must be an integer from 0 to 4294967295"),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "--precision", "bf16", "-params", "precision:fp32"],
+            "precision is given twice, as --precision bf16 and in -params ('fp32')",
+        ),
+        (
+            ["--algo", "pearl", "--env", ENV_ID, "-n", "480", "-params", "n_timesteps:abc"],
+            "n_timesteps is given twice, as an option (480) and in -params ('abc')",
+        ),
+        (
+            ["--algo", "sac", "--env", ENV_ID, "--eval-freq", "4", "-params", "eval_freq:8"],
+            "eval_freq is given twice, as an option (4) and in -params (8)",
+        ),
     ],
 )
 def test_bad_input_exits_with_a_message(tmp_path, capsys, argv, message):
@@ -214,6 +232,22 @@ def test_a_malformed_conf_file_is_refused(tmp_path, capsys):
         train.main(["--algo", "pearl", "--env", ENV_ID, "-c", str(conf), "-f", str(tmp_path / "logs")])
     assert exit_info.value.code == 2 and "bad.yml is not valid YAML" in capsys.readouterr().err
     assert not (tmp_path / "logs").exists()
+
+
+def test_a_conf_file_entry_that_names_no_registered_env_is_refused(tmp_path, capsys):
+    conf = tmp_path / "typo.yml"
+    conf.write_text("default:\n  latent_dim: 3\nSocialRL/PointRobt-v0:\n  n_timesteps: 480\n")
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--algo", "pearl", "--env", ENV_ID, "-c", str(conf), "-f", str(tmp_path / "logs")])
+    assert exit_info.value.code == 2
+    assert "neither 'default' nor a registered env id: 'SocialRL/PointRobt-v0'" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+
+
+def test_precision_auto_is_an_option_as_it_is_a_yaml_value(tmp_path):
+    assert train_cli(tmp_path, "vanilla_pearl", "--precision", "auto") == 0
+    content = yaml.safe_load((tmp_path / "vanilla_pearl" / "SocialRL-PointRobot-v0_1" / "config.yml").read_text())
+    assert content["hyperparams"]["precision"] == "auto" and content["resolved"]["precision"] in ("fp32", "bf16")
 
 
 @pytest.mark.skipif(th.cuda.is_available(), reason="needs a machine without CUDA")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import inspect
 import io
 import pathlib
+import zipfile
 from collections import deque
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
@@ -41,6 +43,16 @@ from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy,
 from sb3_pearl.pearl.precision import choose_precision
 
 SelfPEARL = TypeVar("SelfPEARL", bound="PEARL")
+# Constructor arguments fixed by what a saved model holds: the networks' shapes and the task sets.
+NETWORK_SHAPING_ARGUMENTS = (
+    "policy",
+    "policy_kwargs",
+    "latent_dim",
+    "use_next_obs_in_context",
+    "n_train_tasks",
+    "n_test_tasks",
+    "task_seed",
+)
 DEFAULT_REWARD_DECODER_NET_ARCH = (64, 64)
 
 
@@ -437,6 +449,22 @@ class PEARL(OffPolicyAlgorithm):
         return True
 
     # -- meta-training ----------------------------------------------------------------------------------
+    def check_learn_budget(self, total_timesteps: int) -> None:
+        """Raise a ValueError if training until ``total_timesteps`` steps (counted from zero, as
+        :meth:`learn` counts them) would end within the initial collection of the training tasks that have
+        no data yet, before any gradient step; train.py calls it before a run folder exists."""
+        empty_tasks = int(np.count_nonzero(self.replay_buffer.sizes() == 0))
+        initial_steps = empty_tasks * self.n_initial_steps
+        if self.num_timesteps + initial_steps >= total_timesteps:
+            needed = initial_steps + self.steps_per_iteration
+            raise ValueError(
+                f"learn({total_timesteps - self.num_timesteps}) would end within the initial collection "
+                f"({initial_steps} steps: n_initial_steps={self.n_initial_steps} on {empty_tasks} training "
+                f"tasks without data), before any gradient step. Ask for at least {needed} steps (the initial "
+                f"collection and one iteration of {self.steps_per_iteration}), or lower n_initial_steps or "
+                "n_train_tasks."
+            )
+
     def learn(
         self: SelfPEARL,
         total_timesteps: int,
@@ -457,21 +485,14 @@ class PEARL(OffPolicyAlgorithm):
         ``time/collect_s`` (the first row includes the initial collection), ``time/train_s`` (the gradient
         steps) and ``time/eval_s`` (the iteration callbacks' ``on_iteration_end``: the meta-tests).
         """
+        if total_timesteps < 1:
+            raise ValueError(f"learn(total_timesteps={total_timesteps}): ask for at least 1 environment step.")
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         assert self.env is not None, "Set an environment (model.set_env) before calling learn()."
+        self.check_learn_budget(total_timesteps)
         empty_tasks = np.flatnonzero(self.replay_buffer.sizes() == 0)
-        initial_steps = len(empty_tasks) * self.n_initial_steps
-        if self.num_timesteps + initial_steps >= total_timesteps:
-            needed = initial_steps + self.steps_per_iteration
-            raise ValueError(
-                f"learn({total_timesteps - self.num_timesteps}) would end within the initial collection "
-                f"({initial_steps} steps: n_initial_steps={self.n_initial_steps} on {len(empty_tasks)} training "
-                f"tasks without data), before any gradient step. Ask for at least {needed} steps (the initial "
-                f"collection and one iteration of {self.steps_per_iteration}), or lower n_initial_steps or "
-                "n_train_tasks."
-            )
         callback.on_training_start(locals(), globals())
         width = self.env.num_envs
         clock = PhaseClock()
@@ -924,6 +945,7 @@ class PEARL(OffPolicyAlgorithm):
         is SB3's own loading, which unpickles them: only for files you trust, because a pickle can run
         any code on this machine.
         """
+        cls._check_load_kwargs(kwargs)
         if safe:
             if isinstance(path, io.BufferedIOBase):
                 raise ValueError("PEARL.load(safe=True) needs a path to the zip, not a file object.")
@@ -934,11 +956,43 @@ class PEARL(OffPolicyAlgorithm):
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     @classmethod
+    def _check_load_kwargs(cls, kwargs: dict[str, Any]) -> None:
+        """Refuse ``load`` keyword arguments that are no constructor argument, that shape the saved networks,
+        or whose value the constructor would refuse (SB3 sets them as attributes, past those checks)."""
+        allowed = [
+            name
+            for name in inspect.signature(cls.__init__).parameters
+            if name not in ("self", "env", "_init_setup_model")
+        ]
+        unknown = sorted(set(kwargs) - set(allowed))
+        if unknown:
+            changeable = [name for name in allowed if name not in NETWORK_SHAPING_ARGUMENTS]
+            raise ValueError(f"PEARL.load: unknown argument(s) {', '.join(unknown)}; allowed: {', '.join(changeable)}.")
+        shaping = sorted(set(kwargs) & set(NETWORK_SHAPING_ARGUMENTS))
+        if shaping:
+            raise ValueError(
+                f"PEARL.load: {', '.join(shaping)} shape(s) the saved networks or tasks and cannot change on load; "
+                "build a new PEARL for other ones (load_encoder reuses a trained encoder)."
+            )
+        check_arguments(
+            {name: kwargs[name] for name in PEARL_RULES if name in kwargs}, PEARL_RULES, source="PEARL.load"
+        )
+
+    @classmethod
     def _rebuilt_entries(cls, path: pathlib.Path, given: dict[str, Any]) -> dict[str, Any]:
         """The replacements of a zip's pickled entries, from its plain record; refuses what cannot be rebuilt."""
         if not path.is_file() and path.with_suffix(".zip").is_file():
             path = path.with_suffix(".zip")
-        data, pickled = pickled_entries(path)
+        try:
+            data, pickled = pickled_entries(path)
+        except (zipfile.BadZipFile, KeyError, ValueError) as error:
+            raise ValueError(f"{path} is not a model zip saved by PEARL.save ({error}).") from error
+        missing = [name for name in ("latent_dim", "kl_lambda", "n_train_tasks") if name not in data]
+        if missing:
+            raise ValueError(
+                f"{path} is not a PEARL model: its data has no {', '.join(missing)}. Load it with the class that "
+                "saved it (SB3's SAC.load, MAMLPPO.load, RL2.load, ...)."
+            )
         record = data.get("stored_as_data")
         if not isinstance(record, dict):
             raise ValueError(

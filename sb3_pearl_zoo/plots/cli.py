@@ -200,6 +200,13 @@ def write_output(result: Figure | str, output: str | None) -> None:
         Path(output).write_text(result + "\n")
     else:
         assert output is not None
+        formats = result.canvas.get_supported_filetypes()
+        suffix = Path(output).suffix.lstrip(".").lower()
+        if suffix not in formats:
+            raise PlotError(
+                f"{output}: a figure's format comes from its file name, and {suffix or 'no suffix'!r} is not one "
+                f"matplotlib writes; use one of .{', .'.join(sorted(formats))}."
+            )
         Path(output).parent.mkdir(parents=True, exist_ok=True)
         result.savefig(output, dpi=150)
     print(f"Wrote {output}", file=sys.stderr)

@@ -41,7 +41,7 @@ from sb3_pearl_zoo.plots.runs import (
     load_env_runs,
 )
 from sb3_pearl_zoo.plots.table import DEFAULT_BOOTSTRAP_REPS, column_decimals, final_scores, table_envs
-from sb3_pearl_zoo.registry import canonical_name
+from sb3_pearl_zoo.registry import ALGOS, canonical_name
 
 # The paper's questions: does meta-RL beat learning each test task from 200 steps (SAC-200) and ignoring
 # the task (the task-blind SAC), and does the RBF layer beat the parameter-matched MLP transform?
@@ -117,6 +117,9 @@ def parse_pair(text: str) -> tuple[str, str]:
     if len(parts) != 2 or not all(parts):
         raise PlotError(f"A pair is two algorithm folders joined by ':', e.g. rbf_pearl:mlp_pearl; got {text!r}.")
     first, second = (canonical_name(part) for part in parts)
+    for name, given in ((first, parts[0]), (second, parts[1])):
+        if name not in ALGOS:
+            raise PlotError(f"Unknown algorithm {given!r} in the pair {text!r}; allowed: {', '.join(ALGOS)}.")
     if first == second:
         raise PlotError(f"A pair compares two different algorithms; got {text!r}.")
     return first, second

@@ -12,6 +12,7 @@ import csv
 import math
 import re
 import warnings
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,7 +147,10 @@ def require_folder(path: str | Path, what: str) -> Path:
 def load_config(run_dir: Path) -> dict[str, Any]:
     """A run's ``config.yml`` (written by train.py) as a dict."""
     path = require_file(run_dir / "config.yml", "every run folder has the config.yml that train.py writes")
-    config = yaml.safe_load(path.read_text())
+    try:
+        config = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise PlotError(f"{path} is not valid YAML (a damaged or hand-edited run record?): {error}") from error
     if not isinstance(config, dict):
         raise PlotError(f"{path} holds {type(config).__name__}, not a mapping of run settings.")
     return config
@@ -171,28 +175,29 @@ def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None, sco
     if score not in SCORES:
         raise PlotError(f"Unknown score {score!r}; allowed: {', '.join(SCORES)}.")
     path = require_file(run_dir / "evaluations.npz", "the run has no evaluations (still running, or not a run?)")
-    with np.load(path) as data:
-        missing = {"timesteps", "results"} - set(data.files)
-        if missing:
-            raise PlotError(f"{path} lacks {sorted(missing)}; it has {sorted(data.files)}.")
-        timesteps = np.asarray(data["timesteps"]).reshape(-1)
-        results = np.asarray(data["results"], dtype=np.float64)
-        task_returns = np.asarray(data["task_returns"], dtype=np.float64) if "task_returns" in data.files else None
-        if posterior is not None and algo in PEARL_ALGOS:
-            key = estimate_key(run_dir, posterior, data.files)
-            if key != "task_returns":
-                task_returns = np.asarray(data[key], dtype=np.float64)
-                results = task_returns.reshape(len(task_returns), -1)
-        if score == "success":
-            returns_key = "task_returns" if posterior is None or algo not in PEARL_ALGOS else key
-            success = returns_key.replace("task_returns", "task_successes", 1)
-            if success not in data.files:
-                raise PlotError(
-                    f"{path} has no success record ({success!r}): only runs on envs that report "
-                    'info["success"] (Meta-World, say) have one.'
-                )
-            task_returns = np.asarray(data[success], dtype=np.float64)
+    data = read_npz(path)
+    files = list(data)
+    missing = {"timesteps", "results"} - set(files)
+    if missing:
+        raise PlotError(f"{path} lacks {sorted(missing)}; it has {sorted(files)}.")
+    timesteps = np.asarray(data["timesteps"]).reshape(-1)
+    results = np.asarray(data["results"], dtype=np.float64)
+    task_returns = np.asarray(data["task_returns"], dtype=np.float64) if "task_returns" in files else None
+    if posterior is not None and algo in PEARL_ALGOS:
+        key = estimate_key(run_dir, posterior, files)
+        if key != "task_returns":
+            task_returns = np.asarray(data[key], dtype=np.float64)
             results = task_returns.reshape(len(task_returns), -1)
+    if score == "success":
+        returns_key = "task_returns" if posterior is None or algo not in PEARL_ALGOS else key
+        success = returns_key.replace("task_returns", "task_successes", 1)
+        if success not in files:
+            raise PlotError(
+                f"{path} has no success record ({success!r}): only runs on envs that report "
+                'info["success"] (Meta-World, say) have one.'
+            )
+        task_returns = np.asarray(data[success], dtype=np.float64)
+        results = task_returns.reshape(len(task_returns), -1)
     if results.ndim != 2 or len(results) != len(timesteps) or len(timesteps) == 0:
         raise PlotError(
             f"{path}: 'results' must have shape [evaluations, tasks * episodes] with one row per timestep "
@@ -207,6 +212,18 @@ def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None, sco
             )
         task_returns = task_returns.mean(axis=2)
     return Evaluations(run_dir, algo, timesteps, results.mean(axis=1), task_returns)
+
+
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file (arrays only, no pickles), with a :class:`PlotError` naming the file
+    where it is not a readable archive of arrays."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: np.asarray(data[key]) for key in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        raise PlotError(
+            f"{path} is not a readable .npz archive of arrays (damaged, or not train.py's): {error}"
+        ) from error
 
 
 def estimate_key(run_dir: Path, posterior: str, files: Sequence[str]) -> str:
