@@ -17,3 +17,4 @@ oracle_sac/SocialRL-GazeControl-v0_3: AMD EPYC
 blind_sac/SocialRL-SocialNavigation-v0_1: AMD EPYC
 oracle_sac/SocialRL-SocialNavigation-v0_1: AMD EPYC
 blind_sac/SocialRL-GazeControlNonLinear-v0_1: AMD EPYC
+oracle_sac/SocialRL-GazeControlNonLinear-v0_1: AMD EPYC
