@@ -20,6 +20,7 @@ from sb3_pearl_zoo.config_file import read_config
 from sb3_pearl_zoo.hyperparams import (
     DEFAULT_KEY,
     RUN_KEYS,
+    SCALES,
     ConfigError,
     check_keys,
     merge,
@@ -78,6 +79,20 @@ def check_entry_names(content: dict[str, Any], path: pathlib.Path) -> None:
             "Each entry is 'default' or an env id (gymnasium's registry: this package's SocialRL/... envs, or "
             "your own, registered before train.py reads the file)."
         )
+
+
+def check_every_layer(content: dict[str, Any], path: pathlib.Path, allowed: Sequence[str], algo: str) -> None:
+    """Raise a :class:`ConfigError` for an unknown key anywhere in a user's hyperparameter file, not only in
+    the entry and scale this run reads: a misspelt key in the ``paper`` layer or in another env's entry
+    would otherwise pass unseen until a run uses it."""
+    for entry in [key for key in content if key != DEFAULT_KEY] or [DEFAULT_KEY]:
+        for scale in SCALES:
+            layers = resolve_entry(content, entry, scale, source=str(path))
+            where = f"{path} ({entry}, {scale} scale)"
+            for key, reason in SET_BY_TRAIN_PY.items():
+                if key in layers:
+                    raise ConfigError(f"{key!r} cannot be set in hyperparameters ({reason}); {where} sets it.")
+            check_keys(layers, allowed, f"{where} for {algo}")
 
 
 def constructor_defaults(algo: str) -> dict[str, Any]:
@@ -169,8 +184,10 @@ def resolve_config(
     default_path = HYPERPARAMS_DIR / f"{spec.hyperparams_file}.yml"
     path = pathlib.Path(conf_file) if conf_file is not None else default_path
     content = read_hyperparams_file(path)
+    defaults = constructor_defaults(algo)
     if conf_file is not None:
         check_entry_names(content, path)
+        check_every_layer(content, path, [*RUN_KEYS, *defaults], algo)
     hyperparams = resolve_entry(content, env_id, scale, source=str(path))
     for key, given in (("n_timesteps", n_timesteps), ("eval_freq", eval_freq)):
         if given is not None and key in (overrides or {}):
@@ -181,7 +198,6 @@ def resolve_config(
     for key, reason in SET_BY_TRAIN_PY.items():
         if key in hyperparams:
             raise ConfigError(f"{key!r} cannot be set in hyperparameters ({reason}).")
-    defaults = constructor_defaults(algo)
     check_keys(hyperparams, [*RUN_KEYS, *defaults], f"the hyperparameters of {algo} for {env_id}")
     run_values = {key: hyperparams.pop(key) for key in RUN_KEYS if key in hyperparams}
     if n_timesteps is not None:

@@ -244,6 +244,15 @@ def test_a_conf_file_entry_that_names_no_registered_env_is_refused(tmp_path, cap
     assert not (tmp_path / "logs").exists()
 
 
+def test_a_misspelt_key_in_a_conf_file_layer_the_run_does_not_read_is_refused(tmp_path, capsys):
+    conf = tmp_path / "typo.yml"
+    conf.write_text(f"default:\n  latent_dim: 3\n  paper:\n    kl_lamda: 0.1\n{ENV_ID}:\n  n_timesteps: 480\n")
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(["--algo", "pearl", "--env", ENV_ID, "-c", str(conf), "-f", str(tmp_path / "logs")])
+    assert exit_info.value.code == 2
+    assert f"Unknown key(s) 'kl_lamda' in {conf} ({ENV_ID}, paper scale) for mlp_pearl" in capsys.readouterr().err
+
+
 def test_precision_auto_is_an_option_as_it_is_a_yaml_value(tmp_path):
     assert train_cli(tmp_path, "vanilla_pearl", "--precision", "auto") == 0
     content = yaml.safe_load((tmp_path / "vanilla_pearl" / "SocialRL-PointRobot-v0_1" / "config.yml").read_text())
