@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium as gym
 import torch as th
 
-from sb3_pearl.common.tasks import TaskProtocolError
+from sb3_pearl.common.tasks import TaskProtocolError, check_task_protocol
 from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, COUNT, SIZE, check_arguments, check_value
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.checkpoints import MODEL_FILE
@@ -206,6 +206,7 @@ def resolve_config(
         run_values["eval_freq"] = eval_freq
     for key in ("n_timesteps", "policy"):
         if key not in run_values:
+            require_task_protocol(env_id)  # an env the file lacks may be one no algorithm here trains on
             raise ConfigError(f"{path} sets no {key!r} for {env_id} (neither in its entry nor in 'default').")
     positive_int("n_timesteps", run_values["n_timesteps"])
     default_eval_freq = 1 if spec.iterative else max(1, int(run_values["n_timesteps"]) // 20)
@@ -325,6 +326,17 @@ def check_hyperparameter_values(config: RunConfig) -> None:
             )
     except ValueError as error:
         raise ConfigError(str(error)) from error
+
+
+def require_task_protocol(env_id: str) -> None:
+    """Raise a :class:`ConfigError` if the env ``env_id`` (default arguments) lacks the task protocol."""
+    env = gym.make(env_id)
+    try:
+        check_task_protocol(env)
+    except TaskProtocolError as error:
+        raise ConfigError(f"{env_id}: {error}") from error
+    finally:
+        env.close()
 
 
 def make_checked_env(config: RunConfig) -> gym.Env:

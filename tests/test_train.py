@@ -212,6 +212,10 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
             "n_timesteps is given twice, as an option (480) and in -params ('abc')",
         ),
         (
+            ["--algo", "rbf_pearl", "--env", "CartPole-v1"],
+            "CartPole-v1: The environment CartPoleEnv does not implement",
+        ),
+        (
             ["--algo", "sac", "--env", ENV_ID, "--eval-freq", "4", "-params", "eval_freq:8"],
             "eval_freq is given twice, as an option (4) and in -params (8)",
         ),
