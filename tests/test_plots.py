@@ -365,6 +365,8 @@ def test_latents_one_marker_per_task_at_the_adapted_z(trained_runs):
     assert len(test_points) == len(model.test_tasks) == 2
     with pytest.raises(PlotError, match=r"dimension\(s\) \[2\] do not exist"):
         plots.latents_figure(run_dir, dims=(0, 2))
+    with pytest.raises(PlotError, match=r"two different latent dimensions to plot, got \[1, 1\]"):
+        plots.latents_figure(run_dir, dims=(1, 1))
 
 
 def test_rbf_figure_draws_k_gaussians_and_the_tasks(trained_runs):
@@ -446,6 +448,8 @@ def test_ablation_draws_the_references_mean_and_std_as_levels(tmp_path):
     assert sorted((patch.get_y(), patch.get_height()) for patch in axis.patches) == [(-1.0, 0.0), (10.0, 4.0)]
     with pytest.raises(PlotError, match="cannot also be a reference"):
         plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", references=["rbf_pearl"])
+    with pytest.raises(PlotError, match=r"Unknown algorithm\(s\) orcale_sac; allowed: .*oracle_sac"):
+        plots.ablation_figure(tmp_path, RACER, "policy_kwargs.n_rbf", references=["orcale_sac"])
 
 
 def test_ablation_cli_prints_each_seeds_point_and_the_references(tmp_path, capsys):

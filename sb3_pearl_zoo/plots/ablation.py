@@ -38,7 +38,7 @@ from sb3_pearl_zoo.plots.runs import (
     load_env_runs,
 )
 from sb3_pearl_zoo.plots.table import final_scores
-from sb3_pearl_zoo.registry import canonical_name
+from sb3_pearl_zoo.registry import ALGOS, canonical_name
 
 # Values that a config leaves unset because the class default applies.
 KNOWN_DEFAULTS: Mapping[str, Any] = {"policy_kwargs.transform_units": DEFAULT_TRANSFORM_UNITS}
@@ -149,6 +149,9 @@ def ablation_scores(
 ) -> tuple[dict[Any, list[RunScore]], dict[str, list[RunScore]]]:
     """The ablated algorithm's run scores by value of ``key``, and the reference algorithms' run scores."""
     algo, references = canonical_name(algo), [canonical_name(name) for name in references]
+    unknown = [name for name in (algo, *references) if name not in ALGOS]
+    if unknown:
+        raise PlotError(f"Unknown algorithm(s) {', '.join(unknown)}; allowed: {', '.join(ALGOS)}.")
     if algo in references:
         raise PlotError(f"{algo} is the ablated algorithm; it cannot also be a reference line.")
     return ablation_points(logdirs, env_id, key, algo, last), reference_scores(logdirs, env_id, references, last)

@@ -128,8 +128,8 @@ def latents_figure(run_dir: str | Path, dims: Sequence[int] = (0, 1), task_set: 
     model, env, config = load_run_model(run_dir)
     tasks = select_tasks(model, task_set)
     dims = list(dims)[:1] if model.latent_dim == 1 else list(dims)
-    if model.latent_dim > 1 and len(dims) != 2:
-        raise PlotError(f"Give two latent dimensions to plot, got {dims}.")
+    if model.latent_dim > 1 and (len(dims) != 2 or dims[0] == dims[1]):
+        raise PlotError(f"Give two different latent dimensions to plot, got {dims}.")
     check_dims(dims, model.latent_dim)
     latents = adapted_latents(model, env, tasks, config, seed)
     colours = task_colours(tasks, env)
