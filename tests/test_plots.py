@@ -538,6 +538,35 @@ def test_table_json_holds_the_markdown_cells_as_numbers(logdir, tmp_path):
     )
 
 
+def add_mean_estimate(run_dir: Path, shift: float) -> None:
+    """Give a synthetic PEARL run a ``task_returns_mean`` (its own returns + ``shift``), as --eval-also mean does."""
+    with np.load(run_dir / "evaluations.npz") as file:
+        arrays = dict(file)
+    np.savez(run_dir / "evaluations.npz", **arrays, task_returns_mean=arrays["task_returns"] + shift)
+    edit_config(run_dir, eval={"n_explore_steps": 200, "posterior": "product", "also": ["mean"]})
+
+
+def test_table_also_posterior_adds_an_unranked_row_per_variant_that_scored_it(logdir, tmp_path):
+    import json
+
+    for seed in (1, 2):
+        add_mean_estimate(logdir / "rbf_pearl" / f"{plots.env_slug(RACER)}_{seed}", shift=10.0)
+        edit_config(logdir / "pearl" / f"{plots.env_slug(RACER)}_{seed}", eval={"posterior": "product"})
+    table = plots.final_table(logdir, envs=[RACER], reps=50, also_posterior="mean", json_path=tmp_path / "t.json")
+    rows = [line.split(" | ")[0].removeprefix("| ") for line in table.splitlines() if line.startswith("| ")][1:]
+    assert rows == ["PEARL", "RBF-PEARL", "RBF-PEARL (mean estimate)"]
+    cells = json.loads((tmp_path / "t.json").read_text())
+    mean, _ = seed_mean_std("rbf_pearl", RACER)
+    assert cells["RBF-PEARL (mean estimate)"][RACER]["mean"] == pytest.approx(mean[-1] + 10.0)
+    # 10 above every other row, yet not bold: it is the same runs scored another way.
+    assert "**" not in table_rows(table)["RBF-PEARL (mean estimate)"][0]
+    assert "Without such a row (some run did not score the mean estimate): PEARL on Racer." in table
+    own = plots.final_table(logdir, envs=[RACER], reps=50)
+    assert table_rows(own)["RBF-PEARL"] == table_rows(table)["RBF-PEARL"], "the other rows do not change"
+    with pytest.raises(PlotError, match="meta-test with the 'product' estimate already"):
+        plots.final_table(logdir, envs=[RACER], reps=50, also_posterior="product")
+
+
 def test_compute_table_adds_each_phases_share_where_runs_logged_it(logdir):
     header = ["time/total_timesteps", "time/cpu_seconds", "time/collect_s", "time/train_s", "time/eval_s"]
     for (algo, env_id), runs in RETURNS.items():

@@ -80,6 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument(
         "--json", metavar="FILE", help="also write the cells as JSON: {algorithm: {env id: {mean, ...}}}"
     )
+    table.add_argument(
+        "--also-posterior",
+        metavar="ESTIMATE",
+        help="add a row per PEARL variant scored with this further z estimate (runs made with --eval-also it), "
+        "e.g. mean: the paper's",
+    )
     compare = add(
         "compare",
         "pairwise comparisons in Markdown (X - Y with Welch's 95 %% interval over seeds, P(X > Y) with its "
@@ -160,6 +166,7 @@ def run_command(args: argparse.Namespace) -> Figure | str:
             json_path=args.json,
             allow_mixed=args.allow_mixed,
             score=args.score,
+            also_posterior=args.also_posterior,
         )
     if args.command == "compare":
         return comparison_report(

@@ -13,6 +13,7 @@ import numpy as np
 from sb3_pearl_zoo.plots.bootstrap import interval_estimates
 from sb3_pearl_zoo.plots.runs import (
     LEVEL_ALGOS,
+    PEARL_ALGOS,
     PER_TASK_ALGOS,
     Evaluations,
     PlotError,
@@ -21,7 +22,10 @@ from sb3_pearl_zoo.plots.runs import (
     check_cells,
     describe_available,
     env_name,
+    load_config,
     load_env_runs,
+    load_evaluations,
+    read_npz,
     sort_algos,
 )
 
@@ -105,6 +109,61 @@ def format_cell(scores: np.ndarray, iqm: tuple[float, float, float], decimals: i
     return f"{f'**{mean}**' if bold else mean} ± {per_seed.std():.{decimals}f} (IQM {iqm[0]:.{decimals}f} [{iqm_text}])"
 
 
+# A row of a PEARL variant scored with a further z estimate: ``<algorithm>@<estimate>``.
+ESTIMATE_ROW = "@"
+
+
+def row_name(row: str) -> str:
+    """The display name of a table row: the algorithm's, with ``(<estimate> estimate)`` for an estimate row."""
+    algo, _, estimate = row.partition(ESTIMATE_ROW)
+    return f"{algo_name(algo)} ({estimate} estimate)" if estimate else algo_name(algo)
+
+
+def sort_rows(rows: Sequence[str]) -> list[str]:
+    """Rows in the paper's order, each estimate row right after its algorithm's row."""
+    bases = sort_algos(sorted({row.partition(ESTIMATE_ROW)[0] for row in rows}))
+    return [
+        row
+        for base in bases
+        for row in sorted(rows, key=lambda r: ESTIMATE_ROW in r)
+        if row.partition(ESTIMATE_ROW)[0] == base
+    ]
+
+
+def scored_estimates(run: Evaluations) -> tuple[str, list[str]]:
+    """A PEARL run's own meta-test z estimate and the further ones it scored (``--eval-also``)."""
+    own = (load_config(run.path).get("eval") or {}).get("posterior", "mean")
+    further = [
+        key.removeprefix("task_returns_")
+        for key in read_npz(run.path / "evaluations.npz")
+        if key.startswith("task_returns_")
+    ]
+    return own, further
+
+
+def estimate_rows(
+    runs: dict[str, list[Evaluations]], estimate: str, last: int, score: str
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The score matrices of the PEARL variants whose every run also scored ``estimate``, as rows
+    ``<algorithm>@<estimate>``, and the variants left out because some run did not score it."""
+    rows, left_out = {}, []
+    for algo, algo_runs in runs.items():
+        if algo not in PEARL_ALGOS:
+            continue
+        estimates = [scored_estimates(run) for run in algo_runs]
+        if any(own == estimate for own, _ in estimates):
+            raise PlotError(
+                f"{algo_name(algo)}'s runs meta-test with the {estimate!r} estimate already; --also-posterior adds "
+                "a row for a further estimate that they also scored (train.py --eval-also)."
+            )
+        if not all(estimate in further for _, further in estimates):
+            left_out.append(algo_name(algo))
+            continue
+        again = [load_evaluations(run.path, algo, posterior=estimate, score=score) for run in algo_runs]
+        rows[f"{algo}{ESTIMATE_ROW}{estimate}"] = final_scores(again, last)
+    return rows, left_out
+
+
 def table_envs(logdir: str | Path, envs: Sequence[str] | None) -> list[str]:
     """The env ids of the table's columns: the requested ones, or every env with runs, in the paper's order."""
     found = available_envs(logdir)
@@ -121,7 +180,8 @@ def column_cells(scores: dict[str, np.ndarray], intervals: dict[str, tuple[float
     """
     means = {algo: float(matrix.mean()) for algo, matrix in scores.items()}
     decimals = column_decimals(list(means.values()))
-    best = max((mean for algo, mean in means.items() if algo not in UNRANKED_ALGOS), default=math.nan)
+    ranked = [mean for algo, mean in means.items() if algo not in UNRANKED_ALGOS and ESTIMATE_ROW not in algo]
+    best = max(ranked, default=math.nan)
     return {
         algo: format_cell(matrix, intervals[algo], decimals, means[algo] == best) for algo, matrix in scores.items()
     }
@@ -137,7 +197,7 @@ def cells_as_json(
         for algo, matrix in scores.items():
             per_seed = matrix.mean(axis=1)
             iqm, low, high = intervals[env_id][algo]
-            cells.setdefault(algo_name(algo), {})[env_id] = {
+            cells.setdefault(row_name(algo), {})[env_id] = {
                 "mean": float(per_seed.mean()),
                 "std": float(per_seed.std()),
                 "n_seeds": len(matrix),
@@ -152,9 +212,23 @@ def seed_note(columns: dict[str, dict[str, np.ndarray]]) -> str:
     counts = {(algo, env_id): len(matrix) for env_id, scores in columns.items() for algo, matrix in scores.items()}
     if len(set(counts.values())) == 1:
         return f"Seeds per cell: {next(iter(counts.values()))}."
-    cells = [(algo, env_id) for algo in sort_algos([algo for algo, _ in counts]) for env_id in columns]
-    listed = ", ".join(f"{algo_name(a)} / {env_name(e)} {counts[a, e]}" for a, e in cells if (a, e) in counts)
+    cells = [(algo, env_id) for algo in sort_rows(sorted({algo for algo, _ in counts})) for env_id in columns]
+    listed = ", ".join(f"{row_name(a)} / {env_name(e)} {counts[a, e]}" for a, e in cells if (a, e) in counts)
     return f"Seeds per cell: {listed}."
+
+
+def estimate_note(estimate: str | None, not_scored: dict[str, list[str]]) -> str:
+    """The table note on ``--also-posterior`` rows: what they are, and which variants lack them where."""
+    if estimate is None:
+        return ""
+    note = (
+        f" ({estimate} estimate): the same runs meta-tested with the {estimate} z estimate on the same "
+        "exploration, not ranked."
+    )
+    if not_scored:
+        listed = "; ".join(f"{name} on {', '.join(envs)}" for name, envs in not_scored.items())
+        note += f" Without such a row (some run did not score the {estimate} estimate): {listed}."
+    return note
 
 
 def final_table(
@@ -168,6 +242,7 @@ def final_table(
     json_path: str | Path | None = None,
     allow_mixed: bool = False,
     score: str = "return",
+    also_posterior: str | None = None,
 ) -> str:
     """The paper's final-performance table in Markdown: algorithms as rows, environments as columns.
 
@@ -181,14 +256,22 @@ def final_table(
     A cell whose runs are not seeds of one experiment (duplicate seeds, unfinished runs, other settings,
     non-finite scores) is refused, or with ``allow_mixed`` averaged with a warning
     (:func:`~sb3_pearl_zoo.plots.runs.check_cells`). ``score="success"`` tabulates the success rate (runs on
-    envs that report ``info["success"]``) in place of the return.
+    envs that report ``info["success"]``) in place of the return. ``also_posterior`` adds, under each PEARL
+    variant whose runs also scored that z estimate (train.py ``--eval-also``), a row scored with it, so that
+    one table shows both the run's own estimate and, say, the paper's mean estimate (not ranked for bold).
     """
     env_ids = table_envs(logdir, envs)
     columns = {}
+    not_scored: dict[str, list[str]] = {}
     for env_id in env_ids:
         runs = load_env_runs(logdir, env_id, posterior=posterior, score=score)
         check_cells(runs, env_id, allow_mixed)
         columns[env_id] = {algo: final_scores(algo_runs, last) for algo, algo_runs in runs.items()}
+        if also_posterior is not None:
+            rows, left_out = estimate_rows(runs, also_posterior, last, score)
+            columns[env_id].update(rows)
+            for name in left_out:
+                not_scored.setdefault(name, []).append(env_name(env_id))
     intervals = {env_id: iqm_intervals(scores, reps, bootstrap_seed) for env_id, scores in columns.items()}
     if json_path is not None:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
@@ -199,11 +282,11 @@ def final_table(
             for algo in column:
                 if (algo, env_id) in PAPER_RESULTS:
                     column[algo] += f"; paper {PAPER_RESULTS[algo, env_id]}"
-    rows = sort_algos([algo for scores in columns.values() for algo in scores])
+    rows = sort_rows(sorted({algo for scores in columns.values() for algo in scores}))
     header = ["Algorithm", *(env_name(env_id) for env_id in env_ids)]
     lines = [f"| {' | '.join(header)} |", f"|{'|'.join([':--', *[':-:'] * len(env_ids)])}|"]
     for algo in rows:
-        lines.append(f"| {algo_name(algo)} | {' | '.join(cells[env_id].get(algo, 'n/a') for env_id in env_ids)} |")
+        lines.append(f"| {row_name(algo)} | {' | '.join(cells[env_id].get(algo, 'n/a') for env_id in env_ids)} |")
     measure = "success rate" if score == "success" else "return"
     scored = (
         f"Final meta-test {measure} (mean over the test tasks)"
@@ -218,6 +301,7 @@ def final_table(
         "Bold: the best mean of a column (full SAC, trained on each task from scratch, and the oracle, told the "
         "task, are not ranked). "
         + seed_note(columns)
-        + (' "paper": the paper\'s reported return of that cell.' if with_paper else ""),
+        + (' "paper": the paper\'s reported return of that cell.' if with_paper else "")
+        + estimate_note(also_posterior, not_scored),
     ]
     return "\n".join(lines)
