@@ -121,6 +121,10 @@ def test_loading_with_different_spaces_is_an_error(tmp_path, point_env):
         ({"kl_lambda": -1.0}, "kl_lambda must be a finite number >= 0"),
         ({"precision": "fp16"}, "precision must be"),
         ({"latent_dim": 7}, r"latent_dim shape\(s\) the saved networks or tasks and cannot change on load"),
+        # Valid one by one, not with the saved settings (n_train_tasks 4 in tiny_pearl_kwargs).
+        ({"meta_batch_size": 5}, r"meta_batch_size \(5\) exceeds n_train_tasks \(4\)"),
+        ({"n_prior_steps": 0, "n_extra_posterior_steps": 0}, "An iteration would collect no environment steps"),
+        ({"reward_decoder_coef": 0.5}, "saved without one"),
     ],
 )
 def test_load_refuses_arguments_the_constructor_would_refuse(tmp_path, point_env, kwargs, message):

@@ -54,6 +54,37 @@ NETWORK_SHAPING_ARGUMENTS = (
     "task_seed",
 )
 DEFAULT_REWARD_DECODER_NET_ARCH = (64, 64)
+# The arguments whose allowed values depend on one another (check_argument_combination).
+COMBINED_ARGUMENTS = (
+    "meta_batch_size",
+    "n_train_tasks",
+    "n_initial_steps",
+    "n_tasks_per_iteration",
+    "n_prior_steps",
+    "n_posterior_steps",
+    "n_extra_posterior_steps",
+)
+
+
+def check_argument_combination(values: dict[str, int]) -> None:
+    """Refuse PEARL arguments that are valid one by one but not together (``values``: COMBINED_ARGUMENTS).
+
+    The constructor calls it, and so does :meth:`PEARL.load` on the saved settings with its keyword arguments
+    applied, since SB3's loading sets those as attributes past the constructor.
+    """
+    if values["meta_batch_size"] > values["n_train_tasks"]:
+        raise ValueError(
+            f"meta_batch_size ({values['meta_batch_size']}) exceeds n_train_tasks ({values['n_train_tasks']}): the "
+            "meta-batch's tasks are drawn without replacement, so use meta_batch_size <= n_train_tasks."
+        )
+    if values["n_initial_steps"] == 0:
+        raise ValueError("n_initial_steps must be >= 1: every training task needs data before the first update.")
+    collected = values["n_prior_steps"] + values["n_posterior_steps"] + values["n_extra_posterior_steps"]
+    if values["n_tasks_per_iteration"] * collected == 0:
+        raise ValueError(
+            "An iteration would collect no environment steps (n_tasks_per_iteration times the sum of "
+            "n_prior_steps, n_posterior_steps and n_extra_posterior_steps is 0), so learn() could never end."
+        )
 
 
 class PEARL(OffPolicyAlgorithm):
@@ -198,18 +229,7 @@ class PEARL(OffPolicyAlgorithm):
                 "policy_kwargs sets reward_decoder_net_arch but reward_decoder_coef is 0, so the decoder would "
                 "never train; set reward_decoder_coef > 0 or drop reward_decoder_net_arch."
             )
-        if meta_batch_size > n_train_tasks:
-            raise ValueError(
-                f"meta_batch_size ({meta_batch_size}) exceeds n_train_tasks ({n_train_tasks}): the meta-batch's "
-                "tasks are drawn without replacement, so use meta_batch_size <= n_train_tasks."
-            )
-        if n_initial_steps == 0:
-            raise ValueError("n_initial_steps must be >= 1: every training task needs data before the first update.")
-        if n_tasks_per_iteration * (n_prior_steps + n_posterior_steps + n_extra_posterior_steps) == 0:
-            raise ValueError(
-                "An iteration would collect no environment steps (n_tasks_per_iteration times the sum of "
-                "n_prior_steps, n_posterior_steps and n_extra_posterior_steps is 0), so learn() could never end."
-            )
+        check_argument_combination({name: arguments[name] for name in COMBINED_ARGUMENTS})
         super().__init__(
             policy,
             env,
@@ -938,6 +958,12 @@ class PEARL(OffPolicyAlgorithm):
         """Load a model saved with :meth:`save`; ``kwargs`` replace saved attributes (``precision="auto"``
         decides the precision again on this machine).
 
+        ``kwargs`` may be any constructor argument but those that shape the saved networks or tasks
+        (``NETWORK_SHAPING_ARGUMENTS``); each is checked as the constructor checks it, and the settings
+        they make with the saved ones are checked together (:func:`check_argument_combination`; a positive
+        ``reward_decoder_coef`` needs a model saved with the decoder, whereas 0 on such a model leaves the
+        decoder untrained). Anything else is refused with a ``ValueError``.
+
         With ``safe=True`` (the default) nothing in the file is unpickled: the entries SB3 stores pickled
         are rebuilt from the plain copy :meth:`save` adds, network weights are read with
         ``torch.load(weights_only=True)``, and a file with any other pickled entry (or saved without the
@@ -953,7 +979,14 @@ class PEARL(OffPolicyAlgorithm):
                 **cls._rebuilt_entries(pathlib.Path(path), custom_objects or {}),
                 **(custom_objects or {}),
             }
-        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        check_argument_combination({name: getattr(model, name) for name in COMBINED_ARGUMENTS})
+        if model.reward_decoder_coef > 0 and model.policy.reward_decoder is None:
+            raise ValueError(
+                "PEARL.load: reward_decoder_coef > 0 needs the reward decoder, and this model was saved without "
+                "one (it is built with the networks: set reward_decoder_coef when the model is constructed)."
+            )
+        return model
 
     @classmethod
     def _check_load_kwargs(cls, kwargs: dict[str, Any]) -> None:
