@@ -83,17 +83,24 @@ def record_resolved(run_dir: pathlib.Path, model: Any) -> None:
     write_config_content(run_dir, content)
 
 
-def record_resume_cpu(run_dir: pathlib.Path) -> None:
-    """Note in ``config.yml`` (``resolved.resumed_on``) the CPU of a resume that runs on another kind of CPU
-    than the run started on: from there the run is no longer the one its seed gives on either kind."""
+def record_restart_cpu(run_dir: pathlib.Path, continued: bool) -> None:
+    """Note in ``config.yml`` where a resumed run goes on: with ``continued`` (it goes on from what an earlier
+    attempt left, a checkpoint or finished tasks), the CPU model it now runs on under ``resolved.resumed_on``
+    when that is not the one it started on, since from there the run is no longer the one its seed gives on
+    either; without (nothing was left, so it starts again from the beginning), this CPU as the run's own
+    ``resolved.cpu``, and no ``resumed_on``. CPU models compare by their exact names (``this_cpu``)."""
     path = run_dir / CONFIG_FILE
     with path.open() as file:
         content = yaml.safe_load(file)
     resolved = content.setdefault("resolved", {})
     cpu, resumed_on = this_cpu(), list(resolved.get("resumed_on") or [])
-    if cpu == resolved.get("cpu") or cpu in resumed_on:
+    if not continued:
+        resolved["cpu"] = cpu
+        resolved.pop("resumed_on", None)
+    elif cpu == resolved.get("cpu") or cpu in resumed_on:
         return
-    resolved["resumed_on"] = [*resumed_on, cpu]
+    else:
+        resolved["resumed_on"] = [*resumed_on, cpu]
     write_config_content(run_dir, content)
 
 

@@ -29,7 +29,7 @@ from sb3_pearl_zoo.config import (
     env_arguments,
     resolve_config,
 )
-from sb3_pearl_zoo.config_file import CONFIG_FILE, read_config, record_resume_cpu, write_config
+from sb3_pearl_zoo.config_file import CONFIG_FILE, read_config, write_config
 from sb3_pearl_zoo.hyperparams import ConfigError
 from sb3_pearl_zoo.registry import ALGORITHMS, ALGOS, PEARL_ALGORITHMS, get_algorithm
 from sb3_pearl_zoo.run_config import EVAL_SEED, RunConfig
@@ -177,7 +177,6 @@ def resume(
     config = read_config(run_dir)
     if is_finished(run_dir, config):
         raise ConfigError(f"{run_dir} is finished (it has its final {final_file(config)}); nothing to resume.")
-    record_resume_cpu(run_dir)
     return train(config, run_dir, progress=progress, verbose=verbose, callbacks=callbacks, resume=True)
 
 

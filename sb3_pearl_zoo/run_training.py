@@ -33,6 +33,7 @@ from sb3_pearl_zoo.checkpoints import (
     load_rng_states,
     restore_run_files,
 )
+from sb3_pearl_zoo.config_file import record_restart_cpu
 from sb3_pearl_zoo.run_logger import PROGRESS_FILE, make_run_logger, truncate_progress
 
 EVALUATIONS_FILE = "evaluations.npz"
@@ -70,6 +71,8 @@ def learn_in_run_folder(
     rng_states = None
     if resume and checkpoint is None and verbose >= 1:
         print(f"{run_dir} has no complete checkpoint: the run starts again from the beginning.")
+    if resume:
+        record_restart_cpu(run_dir, continued=checkpoint is not None)
     if checkpoint is not None:
         model = load_model(checkpoint / MODEL_FILE)
         if isinstance(model, OffPolicyAlgorithm):

@@ -33,6 +33,7 @@ from sb3_pearl.common.evaluation import evaluate_on_tasks
 from sb3_pearl.common.guards import NonFiniteGuardCallback
 from sb3_pearl.common.tasks import check_task_protocol, held_out_task_set
 from sb3_pearl.common.validation import check_value, integer
+from sb3_pearl_zoo.config_file import record_restart_cpu
 from sb3_pearl_zoo.run_logger import make_run_logger
 from sb3_pearl_zoo.run_training import npz_is_complete
 from sb3_pearl_zoo.training_job import TrainingJob
@@ -125,10 +126,16 @@ def train_sac_baseline(job: TrainingJob) -> None:
     sac_kwargs, task_set = split_task_set(job.kwargs)
     tasks = meta_test_tasks(make_env, task_set)
     logger: Logger = make_run_logger(run_dir, verbose=job.verbose)
+    finished = [
+        npz_is_complete(run_dir / "tasks" / f"task_{index:02d}" / RESULT_FILE, ("timesteps", "returns", "lengths"))
+        for index in range(len(tasks))
+    ]
+    if job.resume:
+        record_restart_cpu(run_dir, continued=any(finished))
     results = []
     for index, task in enumerate(tasks):
         task_dir = run_dir / "tasks" / f"task_{index:02d}"
-        if npz_is_complete(task_dir / RESULT_FILE, ("timesteps", "returns", "lengths")):
+        if finished[index]:
             with np.load(task_dir / RESULT_FILE) as saved:
                 results.append({key: saved[key] for key in saved.files})
             continue

@@ -423,15 +423,39 @@ def test_export_copies_the_small_files_of_finished_runs_once(tmp_path):
     assert export(tmp_path / "runs", tmp_path / "results")[0] == []  # already there
 
 
-def test_a_resume_on_another_kind_of_cpu_is_noted_once(tmp_path, monkeypatch):
-    config = tiny_config("oracle_sac")
-    run_dir = tmp_path / "run"
-    run_dir.mkdir()
-    write_config(run_dir, config, ["train.py"])
-    started_on = yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]["cpu"]
+def test_a_resume_from_a_checkpoint_on_another_cpu_is_noted_once(tmp_path, monkeypatch):
+    config = tiny_config("rbf_pearl", save_freq=1)
+    with pytest.raises(KeyboardInterrupt):
+        run(config, tmp_path, verbose=0, callbacks=[CrashAfterIteration(1)])
+    killed = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    started_on = yaml.safe_load((killed / "config.yml").read_text())["resolved"]["cpu"]
     monkeypatch.setattr(config_file, "this_cpu", lambda: "Other CPU")
-    config_file.record_resume_cpu(run_dir)
-    config_file.record_resume_cpu(run_dir)  # a second resume there adds nothing
-    resolved = yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]
-    assert resolved == {"cpu": started_on, "resumed_on": ["Other CPU"]}
-    assert same_config(read_config(run_dir), config), "the note does not change which cell the run is"
+    with pytest.raises(KeyboardInterrupt):  # the second crash: a second resume on that CPU adds nothing
+        resume(killed, verbose=0, callbacks=[CrashAfterIteration(3)])
+    resume(killed, verbose=0)
+    resolved = yaml.safe_load((killed / "config.yml").read_text())["resolved"]
+    assert (resolved["cpu"], resolved["resumed_on"]) == (started_on, ["Other CPU"])
+    assert same_config(read_config(killed), config), "the note does not change which cell the run is"
+
+
+def test_a_per_task_run_that_keeps_finished_tasks_notes_the_new_cpu(tmp_path, monkeypatch):
+    run_dir = run(tiny_config("sac200"), tmp_path, verbose=0)
+    (run_dir / "evaluations.npz").unlink()  # killed before its last task: the first stays finished
+    (sorted((run_dir / "tasks").iterdir())[-1] / "result.npz").unlink()
+    monkeypatch.setattr(config_file, "this_cpu", lambda: "Other CPU")
+    resume(run_dir, verbose=0)
+    assert yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]["resumed_on"] == ["Other CPU"]
+
+
+def test_a_restart_from_the_beginning_on_another_cpu_is_that_cpu_s_run(tmp_path, monkeypatch):
+    # Killed before its first checkpoint, the run starts again from zero there: it is wholly the new CPU's.
+    for algo in ("rbf_pearl", "oracle_sac", "sac200"):
+        config = tiny_config(algo)
+        run_dir = tmp_path / algo
+        run_dir.mkdir()
+        write_config(run_dir, config, ["train.py"])
+        monkeypatch.setattr(config_file, "this_cpu", lambda: "Other CPU")
+        resume(run_dir, verbose=0)
+        resolved = yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]
+        assert resolved["cpu"] == "Other CPU" and "resumed_on" not in resolved, algo
+        monkeypatch.undo()

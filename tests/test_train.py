@@ -258,7 +258,8 @@ def test_a_misspelt_key_in_a_conf_file_layer_the_run_does_not_read_is_refused(tm
 
 
 def test_precision_auto_is_an_option_as_it_is_a_yaml_value(tmp_path):
-    assert train_cli(tmp_path, "vanilla_pearl", "--precision", "auto") == 0
+    # The paper scale's files set fp32; the option replaces it.
+    assert train_cli(tmp_path, "vanilla_pearl", "--scale", "paper", "--precision", "auto") == 0
     content = yaml.safe_load((tmp_path / "vanilla_pearl" / "SocialRL-PointRobot-v0_1" / "config.yml").read_text())
     assert content["hyperparams"]["precision"] == "auto" and content["resolved"]["precision"] in ("fp32", "bf16")
 
