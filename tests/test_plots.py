@@ -236,6 +236,14 @@ def test_cli_table_rejects_a_last_below_one(logdir, capsys):
     assert "--last must be >= 1 meta-tests, got 0." in capsys.readouterr().err
 
 
+def test_cli_table_names_the_z_estimates_it_knows(logdir, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        plots.main(["table", str(logdir), "--also-posterior", "meen"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --also-posterior: invalid choice: 'meen'" in err and "product" in err
+
+
 def test_cli_refuses_a_figure_format_matplotlib_does_not_write(logdir, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         plots.main(["curves", str(logdir), "--env", POINT, "-o", str(tmp_path / "curves.foo")])
@@ -563,8 +571,10 @@ def test_table_also_posterior_adds_an_unranked_row_per_variant_that_scored_it(lo
     assert "Without such a row (some run did not score the mean estimate): PEARL on Racer." in table
     own = plots.final_table(logdir, envs=[RACER], reps=50)
     assert table_rows(own)["RBF-PEARL"] == table_rows(table)["RBF-PEARL"], "the other rows do not change"
-    with pytest.raises(PlotError, match="meta-test with the 'product' estimate already"):
+    with pytest.raises(PlotError, match="row shows the 'product' estimate already"):
         plots.final_table(logdir, envs=[RACER], reps=50, also_posterior="product")
+    with pytest.raises(PlotError, match="--also-posterior mean repeats --posterior"):
+        plots.final_table(logdir, envs=[RACER], reps=50, posterior="mean", also_posterior="mean")
 
 
 def test_compute_table_adds_each_phases_share_where_runs_logged_it(logdir):

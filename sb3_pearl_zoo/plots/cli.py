@@ -9,6 +9,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from sb3_pearl.pearl.estimates import POSTERIOR_ESTIMATES
 from sb3_pearl_zoo.plots.ablation import DEFAULT_REFERENCES, ablation_scores, ablation_table, draw_ablation
 from sb3_pearl_zoo.plots.collapse import collapse_figure
 from sb3_pearl_zoo.plots.compare import comparison_report
@@ -45,7 +46,7 @@ def add_scored_cells_arguments(command: argparse.ArgumentParser, envs_help: str,
         default=1,
         help="score a run by its mean over its last N meta-tests (default 1: the final one)",
     )
-    command.add_argument("--posterior", help=POSTERIOR_HELP)
+    command.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, help=POSTERIOR_HELP)
     command.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
 
 
@@ -68,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     curves.add_argument("logdir")
     curves.add_argument("--env", required=True, help="env id, e.g. SocialRL/Racer-v0")
     curves.add_argument("--algos", nargs="+", help="algorithm folders to draw (default: all but sac)")
-    curves.add_argument("--posterior", help=POSTERIOR_HELP)
+    curves.add_argument("--posterior", choices=POSTERIOR_ESTIMATES, help=POSTERIOR_HELP)
     curves.add_argument("--score", choices=SCORES, default="return", help=SCORE_HELP)
     curves.add_argument("--allow-mixed", action="store_true", help=ALLOW_MIXED_HELP)
     sac = add("sac", "per-task SAC learning curve vs the PEARL variants' final returns")
@@ -83,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument(
         "--also-posterior",
         metavar="ESTIMATE",
+        choices=POSTERIOR_ESTIMATES,
         help="add a row per PEARL variant scored with this further z estimate (runs made with --eval-also it), "
         "e.g. mean: the paper's",
     )

@@ -226,13 +226,19 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
         ) from error
 
 
+def own_estimate(run_dir: Path) -> str:
+    """The meta-test z estimate a PEARL run scores as its own returns (``task_returns``): its config's
+    ``eval.posterior``, or DEFAULT_POSTERIOR for runs that do not record it."""
+    if not (run_dir / "config.yml").is_file():
+        return DEFAULT_POSTERIOR
+    return (load_config(run_dir).get("eval") or {}).get("posterior", DEFAULT_POSTERIOR)
+
+
 def estimate_key(run_dir: Path, posterior: str, files: Sequence[str]) -> str:
     """The ``evaluations.npz`` key of a PEARL run's returns with the z estimate ``posterior``."""
     if f"task_returns_{posterior}" in files:
         return f"task_returns_{posterior}"
-    own = DEFAULT_POSTERIOR
-    if (run_dir / "config.yml").is_file():
-        own = (load_config(run_dir).get("eval") or {}).get("posterior", DEFAULT_POSTERIOR)
+    own = own_estimate(run_dir)
     if own == posterior:
         return "task_returns"
     scored = [own, *(key.removeprefix("task_returns_") for key in files if key.startswith("task_returns_"))]

@@ -22,9 +22,10 @@ from sb3_pearl_zoo.plots.runs import (
     check_cells,
     describe_available,
     env_name,
-    load_config,
+    estimate_key,
     load_env_runs,
     load_evaluations,
+    own_estimate,
     read_npz,
     sort_algos,
 )
@@ -130,33 +131,34 @@ def sort_rows(rows: Sequence[str]) -> list[str]:
     ]
 
 
-def scored_estimates(run: Evaluations) -> tuple[str, list[str]]:
-    """A PEARL run's own meta-test z estimate and the further ones it scored (``--eval-also``)."""
-    own = (load_config(run.path).get("eval") or {}).get("posterior", "mean")
-    further = [
-        key.removeprefix("task_returns_")
-        for key in read_npz(run.path / "evaluations.npz")
-        if key.startswith("task_returns_")
-    ]
-    return own, further
+def scored(run_dir: Path, estimate: str) -> bool:
+    """Whether a PEARL run's meta-tests scored the z estimate ``estimate`` (its own or ``--eval-also``)."""
+    try:
+        estimate_key(run_dir, estimate, list(read_npz(run_dir / "evaluations.npz")))
+    except PlotError:
+        return False
+    return True
 
 
 def estimate_rows(
-    runs: dict[str, list[Evaluations]], estimate: str, last: int, score: str
+    runs: dict[str, list[Evaluations]], estimate: str, shown: str | None, last: int, score: str
 ) -> tuple[dict[str, np.ndarray], list[str]]:
     """The score matrices of the PEARL variants whose every run also scored ``estimate``, as rows
-    ``<algorithm>@<estimate>``, and the variants left out because some run did not score it."""
+    ``<algorithm>@<estimate>``, and the variants left out because some run did not score it.
+
+    ``shown`` is the estimate of the table's own rows (``--posterior``; None: each run's own, and then a
+    variant whose runs score ``estimate`` as their own is refused: its row shows it already).
+    """
     rows, left_out = {}, []
     for algo, algo_runs in runs.items():
         if algo not in PEARL_ALGOS:
             continue
-        estimates = [scored_estimates(run) for run in algo_runs]
-        if any(own == estimate for own, _ in estimates):
+        if shown is None and any(own_estimate(run.path) == estimate for run in algo_runs):
             raise PlotError(
-                f"{algo_name(algo)}'s runs meta-test with the {estimate!r} estimate already; --also-posterior adds "
-                "a row for a further estimate that they also scored (train.py --eval-also)."
+                f"The table's {algo_name(algo)} row shows the {estimate!r} estimate already; --also-posterior "
+                "adds a row for another estimate that its runs also scored (train.py --eval-also)."
             )
-        if not all(estimate in further for _, further in estimates):
+        if not all(scored(run.path, estimate) for run in algo_runs):
             left_out.append(algo_name(algo))
             continue
         again = [load_evaluations(run.path, algo, posterior=estimate, score=score) for run in algo_runs]
@@ -180,10 +182,11 @@ def column_cells(scores: dict[str, np.ndarray], intervals: dict[str, tuple[float
     """
     means = {algo: float(matrix.mean()) for algo, matrix in scores.items()}
     decimals = column_decimals(list(means.values()))
-    ranked = [mean for algo, mean in means.items() if algo not in UNRANKED_ALGOS and ESTIMATE_ROW not in algo]
-    best = max(ranked, default=math.nan)
+    ranked = {algo for algo in means if algo not in UNRANKED_ALGOS and ESTIMATE_ROW not in algo}
+    best = max((means[algo] for algo in ranked), default=math.nan)
     return {
-        algo: format_cell(matrix, intervals[algo], decimals, means[algo] == best) for algo, matrix in scores.items()
+        algo: format_cell(matrix, intervals[algo], decimals, algo in ranked and means[algo] == best)
+        for algo, matrix in scores.items()
     }
 
 
@@ -260,6 +263,10 @@ def final_table(
     variant whose runs also scored that z estimate (train.py ``--eval-also``), a row scored with it, so that
     one table shows both the run's own estimate and, say, the paper's mean estimate (not ranked for bold).
     """
+    if also_posterior is not None and also_posterior == posterior:
+        raise PlotError(
+            f"--also-posterior {also_posterior} repeats --posterior: the table's rows show that estimate already."
+        )
     env_ids = table_envs(logdir, envs)
     columns = {}
     not_scored: dict[str, list[str]] = {}
@@ -268,7 +275,7 @@ def final_table(
         check_cells(runs, env_id, allow_mixed)
         columns[env_id] = {algo: final_scores(algo_runs, last) for algo, algo_runs in runs.items()}
         if also_posterior is not None:
-            rows, left_out = estimate_rows(runs, also_posterior, last, score)
+            rows, left_out = estimate_rows(runs, also_posterior, posterior, last, score)
             columns[env_id].update(rows)
             for name in left_out:
                 not_scored.setdefault(name, []).append(env_name(env_id))
