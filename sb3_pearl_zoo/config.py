@@ -329,8 +329,15 @@ def check_hyperparameter_values(config: RunConfig) -> None:
 
 
 def require_task_protocol(env_id: str) -> None:
-    """Raise a :class:`ConfigError` if the env ``env_id`` (default arguments) lacks the task protocol."""
-    env = gym.make(env_id)
+    """Raise a :class:`ConfigError` if the env ``env_id`` (default arguments) lacks the task protocol.
+
+    An env that cannot be built here (its optional dependencies missing, say) is not checked: the caller's
+    own error about it stands, and training would name the build error.
+    """
+    try:
+        env = gym.make(env_id)
+    except (ImportError, gym.error.Error, OSError, RuntimeError):
+        return
     try:
         check_task_protocol(env)
     except TaskProtocolError as error:

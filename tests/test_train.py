@@ -229,6 +229,18 @@ def test_bad_input_exits_with_a_message(tmp_path, capsys, argv, message):
     assert not any(tmp_path.iterdir()), "no run folder for bad input"
 
 
+def test_an_env_that_cannot_be_built_here_gets_the_missing_entry_message(tmp_path, capsys):
+    # Its module is missing (as a MuJoCo env's is without the extra): the task protocol cannot be checked.
+    gym.register("TestOnly/Unbuildable-v0", entry_point="no_such_module_here:Env")
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            train.main(["--algo", "rbf_pearl", "--env", "TestOnly/Unbuildable-v0", "-f", str(tmp_path)])
+    finally:
+        gym.registry.pop("TestOnly/Unbuildable-v0")
+    assert exit_info.value.code == 2
+    assert "sets no 'n_timesteps' for TestOnly/Unbuildable-v0" in capsys.readouterr().err
+
+
 def test_a_malformed_conf_file_is_refused(tmp_path, capsys):
     conf = tmp_path / "bad.yml"
     conf.write_text("default:\n  latent_dim: [1,\n")
