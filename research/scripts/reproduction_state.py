@@ -31,7 +31,9 @@ import yaml
 from research.scripts.reproduction_v2_queue import RESULTS, planned_cells
 from sb3_pearl_zoo.plots.compute import run_compute
 from sb3_pearl_zoo.plots.runs import (
+    LEVEL_ALGOS,
     PEARL_ALGOS,
+    PER_TASK_ALGOS,
     PlotError,
     algo_name,
     cell_problems,
@@ -193,7 +195,7 @@ def gap_line(env_id: str, algos: dict[str, dict[int, SeedResult]], decimals: int
     seeds = "/".join(str(len(algos[name])) for name in REFERENCE_ALGOS)
     parts = []
     for algo in sort_algos(list(algos)):
-        if algo in REFERENCE_ALGOS or algo == "sac200":
+        if algo in (*REFERENCE_ALGOS, *LEVEL_ALGOS, *PER_TASK_ALGOS):  # the gap is the meta-learners' to close
             continue
         score = float(np.mean([result.score for result in algos[algo].values()]))
         share = f"{(score - blind) / (oracle - blind):.0%}" if oracle != blind else "n/a (oracle = task-blind)"
