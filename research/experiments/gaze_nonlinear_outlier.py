@@ -15,10 +15,11 @@ usual frame (``vis = 2`` for a face in view, ``aud = -0.5`` for an unseen speake
 For the 100 meta-training and 20 meta-test tasks of ``--task-seed``, it reports every test task's slopes
 and the test tasks with a slope outside the training tasks' range (so no training task taught it).
 
-**Behaviour** (``--runs``, finished PEARL-family run folders with ``model.zip``): on the tasks of
-``--tasks``, each model adapts z from the run's ``n_explore_steps`` exploration steps and runs one
-deterministic episode with the run's meta-test seeds; the static head runs an episode from the same
-start state. ``model.zip`` holds the model at the end of training, which can be a few thousand steps past
+**Behaviour** (``--runs``, finished run folders with ``model.zip`` of PEARL variants or of the task-blind
+and oracle SACs): on the tasks of ``--tasks``, each PEARL model adapts z from the run's ``n_explore_steps``
+exploration steps, the oracle SAC is told the task through its observation, the task-blind SAC is not,
+and each runs one deterministic episode with the run's meta-test seeds; the static head runs an episode
+from the same start state. ``model.zip`` holds the model at the end of training, which can be a few thousand steps past
 the run's last evaluation, so the returns are close to that evaluation's, not equal. Per episode it records the
 fractions of steps with a face in view (``vis > 0``) and with a speaker in view (``aud > 0``), the mean
 of each component and the return. Per policy over those tasks: on how many a face is in view on at least
@@ -39,15 +40,19 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3 import SAC
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import envs  # noqa: F401  (registers the SocialRL envs)
 from envs.gaze_control import COMPONENT_NAMES
+from sb3_pearl import PEARL
 from sb3_pearl.common.tasks import derive_task_seeds
 from sb3_pearl_zoo.experiment import EVAL_SEED
-from sb3_pearl_zoo.plots.runs import DEFAULT_EXPLORE_STEPS, load_run_model
+from sb3_pearl_zoo.multitask_sac import MULTITASK_ALGORITHMS as MULTITASK_SACS
+from sb3_pearl_zoo.multitask_sac import observed_env
+from sb3_pearl_zoo.plots.runs import DEFAULT_EXPLORE_STEPS, load_config, load_run_model, require_file
 
 ENV_ID = "SocialRL/GazeControlNonLinear-v0"
 N_TRAIN_TASKS, N_TEST_TASKS = 100, 20
@@ -108,27 +113,37 @@ class StaticHead:
         return self.action, None
 
 
+def load_policy(run_dir: pathlib.Path) -> tuple[Any, dict[str, Any]]:
+    """A finished run's model and config: a PEARL variant's, or a task-blind or oracle SAC's."""
+    config = load_config(run_dir)
+    if config.get("algo") in MULTITASK_SACS:
+        return SAC.load(require_file(run_dir / "model.zip", "the run has not finished"), device="cpu"), config
+    model, _, config = load_run_model(run_dir)
+    return model, config
+
+
 def behaviour(run_dirs: list[pathlib.Path], tasks: list[Any], indices: list[int]) -> dict[str, Any]:
-    """Per task index: the static head's episode and each run's adapted episode (see the module docstring)."""
+    """Per task index: the static head's episode and each run's episode (PEARL variants adapted, see the
+    module docstring; the oracle SAC told the task through its observation, the task-blind SAC as it is)."""
     results: dict[str, Any] = {}
-    models = {str(run_dir): load_run_model(run_dir) for run_dir in run_dirs}
+    models = {str(run_dir): load_policy(run_dir) for run_dir in run_dirs}
     recorder = ComponentRecorder(gym.make(ENV_ID))
     vec_env = DummyVecEnv([lambda: Monitor(recorder)])
+    oracle_env = DummyVecEnv([lambda: Monitor(observed_env(recorder, observe_task=True))])
     static = StaticHead(recorder.action_space)
     for index in indices:
         seed = EVAL_SEED + index
         vec_env.env_method("set_task", tasks[index])
         entry: dict[str, Any] = {}
-        for name, (model, _, config) in [("static head", (static, None, {})), *models.items()]:
-            if model is not static:
+        for name, (model, config) in [("static head", (static, {})), *models.items()]:
+            env = oracle_env if config.get("algo") == "oracle_sac" else vec_env
+            if isinstance(model, PEARL):
                 settings = config.get("eval") or {}
                 n_explore_steps = int(settings.get("n_explore_steps", DEFAULT_EXPLORE_STEPS))
-                model.adapt(vec_env, n_steps=n_explore_steps, seed=seed, posterior=settings.get("posterior", "mean"))
+                model.adapt(env, n_steps=n_explore_steps, seed=seed, posterior=settings.get("posterior", "mean"))
             recorder.clear()
-            vec_env.seed(seed)
-            returns, _ = evaluate_policy(
-                model, vec_env, n_eval_episodes=1, deterministic=True, return_episode_rewards=True
-            )
+            env.seed(seed)
+            returns, _ = evaluate_policy(model, env, n_eval_episodes=1, deterministic=True, return_episode_rewards=True)
             entry[name] = episode_summary(recorder.components, returns[0])
         results[str(index)] = entry
     return results
@@ -158,7 +173,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task-seed", type=int, default=0, help="the runs' task_seed (default 0)")
     parser.add_argument("--tasks", nargs="*", type=int, default=[], help="test task indices for the behaviour part")
-    parser.add_argument("--runs", nargs="*", type=pathlib.Path, default=[], help="finished PEARL runs of this env")
+    parser.add_argument(
+        "--runs", nargs="*", type=pathlib.Path, default=[], help="finished PEARL or task-blind/oracle SAC runs"
+    )
     parser.add_argument("--out", type=pathlib.Path, help="JSON file to write")
     args = parser.parse_args()
     if any(not 0 <= index < N_TEST_TASKS for index in args.tasks):
