@@ -29,7 +29,7 @@ from sb3_pearl_zoo.hyperparams import (
     resolve_entry,
 )
 from sb3_pearl_zoo.registry import PEARL_ALGORITHMS, AlgorithmSpec, canonical_name, get_algorithm
-from sb3_pearl_zoo.run_config import RunConfig
+from sb3_pearl_zoo.run_config import DEFAULT_EXPLORE_STEPS, RunConfig
 
 # Shipped with the package (sb3_pearl_zoo/hyperparams is the repository's hyperparams/ in a source checkout).
 HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parent / "hyperparams"
@@ -141,6 +141,23 @@ def resolve_class(module: Any, name: Any, key: str) -> type:
     return value
 
 
+# Why an algorithm does not read a run setting, by the setting's option.
+UNREAD_REASONS = {
+    "eval_posterior": "--eval-posterior chooses the z estimate of PEARL's meta-test; {algo} has none",
+    "n_explore_steps": "--n-explore-steps sets the meta-test exploration of PEARL, RL2 and MAML-PPO; {algo} is "
+    "scored without exploring",
+    "save_freq": "--save-freq sets how often a run checkpoints; {algo} keeps no checkpoints (a resumed run "
+    "continues with the test tasks it has not finished)",
+}
+
+
+def check_read_by(spec: AlgorithmSpec, **given: Any) -> None:
+    """Raise a :class:`ConfigError` for a run setting given (not None) to an algorithm that never reads it."""
+    for name, value in given.items():
+        if value is not None and name in spec.unread_run_settings:
+            raise ConfigError(UNREAD_REASONS[name].format(algo=spec.name) + "; drop the option.")
+
+
 def resolve_config(
     algo: str,
     env_id: str,
@@ -151,13 +168,17 @@ def resolve_config(
     n_timesteps: int | None = None,
     eval_freq: int | None = None,
     save_freq: int | None = None,
-    n_explore_steps: int = 200,
-    eval_posterior: str = DEFAULT_POSTERIOR,
+    n_explore_steps: int | None = None,
+    eval_posterior: str | None = None,
     device: str = "auto",
     frozen_encoder: str | pathlib.Path | None = None,
     eval_also: Sequence[str] = (),
 ) -> RunConfig:
     """A run's configuration from ``hyperparams/<algo>.yml`` (or ``conf_file``), the scale and overrides.
+
+    ``n_explore_steps`` (default DEFAULT_EXPLORE_STEPS), ``eval_posterior`` (default DEFAULT_POSTERIOR),
+    ``eval_also`` and ``save_freq`` (default: ``eval_freq``) are None or empty when not given; given to an
+    algorithm that does not read them (a SAC's z estimate, say), they are an error.
 
     :raises ConfigError: for an unknown algorithm, env id, scale, key, policy or policy argument, an env
         without the task protocol, or values the algorithm's constructor rejects.
@@ -167,6 +188,9 @@ def resolve_config(
     check_env_id(env_id)
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed <= MAX_SEED:
         raise ConfigError(f"seed must be an integer from 0 to {MAX_SEED} (numpy's and torch's range), got {seed!r}.")
+    check_read_by(spec, n_explore_steps=n_explore_steps, eval_posterior=eval_posterior, save_freq=save_freq)
+    n_explore_steps = DEFAULT_EXPLORE_STEPS if n_explore_steps is None else n_explore_steps
+    eval_posterior = DEFAULT_POSTERIOR if eval_posterior is None else eval_posterior
     positive_int("n_explore_steps", n_explore_steps)
     if device not in DEVICES:
         raise ConfigError(f"Unknown device {device!r}; allowed: {', '.join(DEVICES)}.")

@@ -120,6 +120,24 @@ class AlgorithmSpec:
         """Whether this is a PEARL variant (one algorithm, four policies/configs)."""
         return self.family == "pearl"
 
+    @property
+    def explores_at_meta_test(self) -> bool:
+        """Whether its meta-test explores a test task before it is scored (``n_explore_steps``): PEARL,
+        RL2 and MAML-PPO; the SAC baselines are scored as they are."""
+        return self.family in ("pearl", "rl2", "maml_ppo")
+
+    @property
+    def unread_run_settings(self) -> tuple[str, ...]:
+        """The :class:`~sb3_pearl_zoo.run_config.RunConfig` fields it never reads: the z estimates outside
+        PEARL, the meta-test exploration where there is none, the checkpoint interval of the per-task
+        SACs. They do not tell two of its runs apart."""
+        unread = () if self.is_pearl else ("eval_posterior", "eval_also")
+        if not self.explores_at_meta_test:
+            unread += ("n_explore_steps",)
+        if self.family == "per_task_sac":  # it resumes task by task, without checkpoints
+            unread += ("save_freq",)
+        return unread
+
 
 def _pearl(name: str, description: str) -> AlgorithmSpec:
     return AlgorithmSpec(

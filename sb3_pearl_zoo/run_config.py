@@ -14,6 +14,7 @@ from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR
 
 # Seed of the meta-test episodes (task i: EVAL_SEED + i), the same for every algorithm's meta-tests.
 EVAL_SEED = 0
+DEFAULT_EXPLORE_STEPS = 200  # the paper's meta-test exploration: 200 steps with z from the prior
 
 
 @dataclasses.dataclass
@@ -51,7 +52,7 @@ class RunConfig:
     hyperparams: dict[str, Any]
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     n_envs: int = 1
-    n_explore_steps: int = 200
+    n_explore_steps: int = DEFAULT_EXPLORE_STEPS
     eval_posterior: str = DEFAULT_POSTERIOR
     eval_also: list[str] = dataclasses.field(default_factory=list)
     device: str = "auto"

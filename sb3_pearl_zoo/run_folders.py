@@ -39,7 +39,8 @@ def new_run_dir(log_folder: str | pathlib.Path, algo: str, env_id: str) -> pathl
 
 def same_config(a: RunConfig, b: RunConfig) -> bool:
     """Whether two configurations describe the same run: every value equal (as the plain data config.yml
-    holds) but the device, which says where a run trains, not what it is.
+    holds) but the device, which says where a run trains, not what it is, and the settings its algorithm
+    never reads (a SAC's meta-test z estimate, which runs made before train.py refused it may record).
 
     A hyperparameter that one config lacks and the other holds at the constructor's default counts as
     equal: a config.yml written before that constructor argument existed describes the same run.
@@ -48,6 +49,9 @@ def same_config(a: RunConfig, b: RunConfig) -> bool:
     def identity(config: RunConfig) -> dict[str, Any]:
         data = {key: value for key, value in plain(dataclasses.asdict(config)).items() if key != "device"}
         data["algo"] = canonical_name(config.algo)
+        if data["algo"] in ALGOS:
+            for field in ALGOS[data["algo"]].unread_run_settings:
+                data.pop(field)
         defaults = plain(constructor_defaults(data["algo"])) if data["algo"] in ALGOS else {}
         data["hyperparams"] = {
             key: value

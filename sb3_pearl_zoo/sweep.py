@@ -30,6 +30,7 @@ import sys
 from typing import Any
 
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR
+from sb3_pearl_zoo.config import check_algo
 from sb3_pearl_zoo.experiment import (
     ALGORITHMS,
     RunConfig,
@@ -47,6 +48,7 @@ from sb3_pearl_zoo.hyperparams import (
     parse_overrides,
     set_dotted,
 )
+from sb3_pearl_zoo.registry import PEARL_ALGORITHMS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -68,15 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--eval-posterior",
-        default=DEFAULT_POSTERIOR,
-        help=f"meta-test z estimate: mean, product, sample or online (default {DEFAULT_POSTERIOR})",
+        help=f"the PEARL cells' meta-test z estimate: mean, product, sample or online (default {DEFAULT_POSTERIOR})",
     )
     parser.add_argument(
         "--eval-also",
         nargs="+",
         default=[],
         metavar="ESTIMATE",
-        help="PEARL: further z estimates each meta-test scores",
+        help="the PEARL cells: further z estimates each meta-test scores",
     )
     parser.add_argument("--address", help="Ray cluster address (default: start Ray locally)")
     parser.add_argument("--num-cpus", type=int, help="local Ray: CPUs to use (default: all)")
@@ -181,6 +182,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         overrides = parse_overrides(args.hyperparams)
         grid = parse_grid(args.grid)
+        # The meta-test z options are PEARL's: a grid that mixes in other algorithms gives them to its PEARL cells.
+        pearl_options = {"eval_posterior": args.eval_posterior, "eval_also": args.eval_also}
+        if (args.eval_posterior is not None or args.eval_also) and not any(
+            check_algo(algo).is_pearl for algo in args.algos
+        ):
+            raise ConfigError(
+                "--eval-posterior and --eval-also choose the z estimates of PEARL's meta-test; none of "
+                f"{', '.join(args.algos)} is a PEARL variant ({', '.join(PEARL_ALGORITHMS)})."
+            )
         cells = [
             (
                 resolve_config(
@@ -190,8 +200,7 @@ def main(argv: list[str] | None = None) -> int:
                     scale=args.scale,
                     overrides=grid_point(overrides, grid, values),
                     n_timesteps=args.n_timesteps,
-                    eval_posterior=args.eval_posterior,
-                    eval_also=args.eval_also,
+                    **(pearl_options if check_algo(algo).is_pearl else {}),
                     device="cpu",
                 ),
                 "".join(f" {key}={value}" for (key, _), value in zip(grid, values, strict=True)),

@@ -87,8 +87,6 @@ def build_parser() -> argparse.ArgumentParser:
 DEFAULTS = {
     "seed": 0,
     "scale": "cpu",
-    "n_explore_steps": 200,
-    "eval_posterior": DEFAULT_POSTERIOR,
     "device": "auto",
     "log_folder": "logs",
 }
@@ -165,8 +163,8 @@ def main(argv: list[str] | None = None) -> int:
             n_timesteps=args.n_timesteps,
             eval_freq=args.eval_freq,
             save_freq=args.save_freq,
-            n_explore_steps=DEFAULTS["n_explore_steps"] if args.n_explore_steps is None else args.n_explore_steps,
-            eval_posterior=args.eval_posterior or DEFAULTS["eval_posterior"],
+            n_explore_steps=args.n_explore_steps,
+            eval_posterior=args.eval_posterior,
             eval_also=args.eval_also,
             device=args.device or DEFAULTS["device"],
             frozen_encoder=args.frozen_encoder,

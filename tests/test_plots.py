@@ -597,6 +597,15 @@ def edit_config(run_dir: Path, **changes) -> None:
     (run_dir / "config.yml").write_text(yaml.safe_dump(config))
 
 
+def test_settings_an_algorithm_never_reads_do_not_split_its_cell(logdir):
+    # SAC-200 runs recorded a meta-test z estimate before train.py refused it; SAC never read it.
+    edit_config(logdir / "sac200" / f"{plots.env_slug(POINT)}_2", eval_posterior="mean", eval={"posterior": "mean"})
+    assert "SAC-200" in table_rows(plots.final_table(logdir, envs=[POINT], reps=50))
+    edit_config(logdir / "rbf_pearl" / f"{plots.env_slug(POINT)}_2", eval_posterior="mean", eval={"posterior": "mean"})
+    with pytest.raises(PlotError, match=r"_2 differs from rbf_pearl/SocialRL-PointRobot-v0_1 in eval"):
+        plots.final_table(logdir, envs=[POINT], reps=50)
+
+
 @pytest.mark.parametrize(
     ("spoil", "message"),
     [

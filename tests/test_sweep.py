@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import subprocess
 import sys
@@ -12,6 +13,8 @@ import yaml
 
 from sb3_pearl_zoo.experiment import EVALUATIONS_FILE, resolve_config, run
 from sb3_pearl_zoo.hyperparams import parse_overrides
+
+POINT = "SocialRL/PointRobot-v0"
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY_SAC200 = ["n_test_tasks:2", "learning_starts:20", "batch_size:8", "policy_kwargs.net_arch:[16]"]
@@ -81,6 +84,7 @@ def test_bad_grid_fails_before_anything_runs(tmp_path):
         (["--num-cpus", "0"], "--num-cpus must be >= 1, got 0"),
         (["--num-cpus", "2", "--address", "ray://head:10001"], "a cluster (--address) has its own CPUs"),
         (["--seeds", "-1"], "seed must be an integer from 0 to 4294967295 (numpy's and torch's range), got -1"),
+        (["--eval-posterior", "mean"], "choose the z estimates of PEARL's meta-test; none of sac200 is a PEARL"),
     ],
 )
 def test_bad_grid_options_fail_before_anything_runs(tmp_path, options, message):
@@ -104,6 +108,32 @@ def test_status_says_when_the_log_folder_does_not_exist(tmp_path):
         result.stdout.splitlines()[-1]
         == "1 cells in no_such_logs (the folder does not exist yet): 0 finished, 0 unfinished, 1 missing."
     )
+
+
+def test_a_sac_run_that_recorded_a_z_estimate_is_still_its_cells_run(tmp_path):
+    # Runs made before train.py refused a SAC's --eval-posterior may record one; SAC never read it.
+    params = [*TINY_SAC200, "gradient_steps:1"]
+    config = resolve_config("sac200", POINT, overrides=parse_overrides(params), n_timesteps=40, device="cpu")
+    run(dataclasses.replace(config, eval_posterior="mean"), tmp_path / "logs", verbose=0)
+    result = sweep(
+        "--algos", "sac200", "--envs", POINT, "--seeds", "0", "-f", "logs", "-n", "40", "--status", "-params", *params,
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[0].startswith("finished   sac200 SocialRL/PointRobot-v0 seed 0")
+
+
+def test_a_mixed_grid_gives_the_z_estimate_options_to_its_pearl_cells(tmp_path):
+    result = sweep(
+        "--algos", "sac200", "rbf_pearl", "--envs", POINT, "--seeds", "0", "-f", "logs", "--status",
+        "--eval-posterior", "mean", "--eval-also", "product",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert [line.split()[:2] for line in result.stdout.splitlines()[:2]] == [
+        ["missing", "sac200"],
+        ["missing", "rbf_pearl"],
+    ]
 
 
 def test_a_repeated_params_option_adds_its_items(tmp_path):

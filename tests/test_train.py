@@ -219,6 +219,13 @@ def test_bad_frozen_encoder_sources_are_refused(tmp_path, capsys, algo, extra, m
             ["--algo", "sac", "--env", ENV_ID, "--eval-freq", "4", "-params", "eval_freq:8"],
             "eval_freq is given twice, as an option (4) and in -params (8)",
         ),
+        # Options the algorithm never reads are refused, not recorded and ignored.
+        (
+            ["--algo", "oracle_sac", "--env", ENV_ID, "--eval-posterior", "product"],
+            "--eval-posterior chooses the z estimate of PEARL's meta-test; oracle_sac has none; drop the option.",
+        ),
+        (["--algo", "sac200", "--env", ENV_ID, "--n-explore-steps", "50"], "sac200 is scored without exploring"),
+        (["--algo", "sac200", "--env", ENV_ID, "--save-freq", "5"], "sac200 keeps no checkpoints"),
     ],
 )
 def test_bad_input_exits_with_a_message(tmp_path, capsys, argv, message):

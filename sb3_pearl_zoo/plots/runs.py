@@ -24,7 +24,8 @@ import yaml
 
 from sb3_pearl_zoo.experiment import ALGORITHMS, constructor_defaults, env_slug
 from sb3_pearl_zoo.hyperparams import plain
-from sb3_pearl_zoo.registry import canonical_name
+from sb3_pearl_zoo.registry import canonical_name, get_algorithm
+from sb3_pearl_zoo.run_config import DEFAULT_EXPLORE_STEPS  # also the plots' default: a config that does not say
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -56,7 +57,6 @@ ENV_NAMES = {
     "SocialRL/PointRobot-v0": "Point robot",
 }
 SCORES = ("return", "success")  # what the plots score a meta-test by
-DEFAULT_EXPLORE_STEPS = 200  # the paper's adaptation budget, if a run's config does not say
 DEFAULT_POSTERIOR = "mean"  # the meta-test z estimate of runs whose config does not say
 RUN_FOLDER = re.compile(r"^(?P<slug>.+)_(?P<index>\d+)$")
 
@@ -372,6 +372,8 @@ def load_run_model(run_dir: str | Path) -> tuple[PEARL, gym.Env, dict[str, Any]]
 # -- what may be averaged as seeds ------------------------------------------------------------------------
 # config.yml entries that tell runs of one cell apart without making them different experiments.
 NOT_THE_EXPERIMENT = ("seed", "device", "command", "versions", "resolved")
+# The run settings that config.yml repeats under "eval", by their RunConfig field.
+EVAL_BLOCK_KEYS = {"eval_posterior": "posterior", "eval_also": "also", "n_explore_steps": "n_explore_steps"}
 
 
 def run_identity(run_dir: Path) -> dict[str, Any]:
@@ -394,6 +396,13 @@ def run_identity(run_dir: Path) -> dict[str, Any]:
             key: value for key, value in hyperparams.items() if key not in defaults or value != defaults[key]
         }
     identity["hyperparams"] = hyperparams
+    if algo in ALGORITHMS:  # settings it never reads (a SAC's z estimate) do not make another experiment
+        eval_block = dict(identity.get("eval") or {})
+        for field in get_algorithm(algo).unread_run_settings:
+            identity.pop(field, None)
+            if field in EVAL_BLOCK_KEYS:
+                eval_block.pop(EVAL_BLOCK_KEYS[field], None)
+        identity["eval"] = eval_block
     # Seeds of a frozen-encoder experiment each copy their own source run; what matters is that they do.
     identity["frozen_encoder"] = identity.get("frozen_encoder") is not None
     return identity
