@@ -7,9 +7,10 @@ the queue in a fresh checkout, whatever the last session finished:
 
     python -m research.scripts.reproduction_v2_queue --code /work/study-wt > runs/queue/queue.txt
 
-The order: RBF-PEARL with the task-blind and oracle SACs on linear gaze (the racer's are done but RBF-PEARL's
-seeds 1-2, queued later), then social navigation and non-linear gaze, then PEARL, Vanilla PEARL and
-RBF-PEARL-fp on all four families, RBF-PEARL's racer seeds 1-2, then MAML-PPO and RL2. PEARL runs force
+The order: RBF-PEARL with the task-blind and oracle SACs on linear gaze and the racer, then social navigation
+and non-linear gaze, then RBF-PEARL's racer seeds 1-2 (the racer and linear gaze decide issue 19, so its racer
+cell is completed before the other variants start), then PEARL, Vanilla PEARL and RBF-PEARL-fp on all four
+families, then MAML-PPO and RL2. PEARL runs force
 fp32 and also score the paper's mean estimate (``--eval-also mean``); SAC-200 is carried over from the first
 grid (its configuration did not change).
 """
@@ -40,13 +41,13 @@ def planned_cells() -> list[tuple[str, str, int]]:
     cells += [(algo, RACER, seed) for seed in (0, 1, 2) for algo in ("blind_sac", "oracle_sac")]
     cells.append(("rbf_pearl", RACER, 0))
     cells += [(algo, env, seed) for seed in (0, 1, 2) for env in (NAVIGATION, NONLINEAR) for algo in REFERENCES]
+    cells += [("rbf_pearl", RACER, 1), ("rbf_pearl", RACER, 2)]
     cells += [
         (algo, env, seed)
         for seed in (0, 1, 2)
         for env in (RACER, GAZE, NAVIGATION, NONLINEAR)
         for algo in ("mlp_pearl", "vanilla_pearl", "rbf_pearl_fp")
     ]
-    cells += [("rbf_pearl", RACER, 1), ("rbf_pearl", RACER, 2)]
     cells += [
         (algo, env, seed)
         for seed in (0, 1, 2)
