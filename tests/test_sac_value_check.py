@@ -47,6 +47,7 @@ def test_a_replayed_episode_records_the_critics_minimum_at_each_sampled_action(t
         q1, q2 = tiny_sac.critic(obs_tensor, action)
     assert episode["q_values"][0] == pytest.approx(min(q1.item(), q2.item()))
     assert episode["log_probs"][0] == pytest.approx(log_prob.item())
+    assert episode["q_disagreements"][0] == pytest.approx(abs(q1.item() - q2.item()))
 
 
 def test_the_static_episode_and_the_learnt_entropy_coefficient(tiny_sac):

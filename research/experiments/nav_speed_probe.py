@@ -20,7 +20,9 @@ and the mean |v|. It writes the table with ``--out``.
 It also asks the critic. Every ``PROBE_EVERY`` steps of the policy's episode it evaluates the twin critics'
 minimum Q(s, (angular, v)) at the policy's angular action over a grid of linear actions, and records the
 linear speed at which that Q is highest and Q(s, v = 0) - Q(s, policy's v): if the critic resolved the speed
-cost, its best speed would be 0 and the difference positive on velocity-weighted tasks.
+cost, its best speed would be 0 and the difference positive on velocity-weighted tasks. The same difference
+of the two critics' mean, and their disagreement |Q1 - Q2| at v = 0 and at the policy's v, say whether it is
+the minimum (SAC's pessimism, larger where the critics disagree) that ranks stopping below driving.
 
     python -m research.experiments.nav_speed_probe RUN_DIR [RUN_DIR ...] \
         --out research/results/diagnostics/nav_speed_probe.md
@@ -57,6 +59,8 @@ class ProbedPolicy:
     def __init__(self, model: SAC, max_linear_velocity: float):
         self.model, self.max_linear_velocity = model, max_linear_velocity
         self.calls, self.best_speeds, self.preferences = 0, [], []
+        self.mean_preferences: list[float] = []
+        self.disagreements: list[tuple[float, float]] = []
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         action = self.model.predict(observation, deterministic=True)[0]
@@ -69,18 +73,29 @@ class ProbedPolicy:
         observations = torch.as_tensor(np.repeat(observation[None], len(LINEAR_GRID), axis=0))
         actions = torch.as_tensor(np.stack([np.full_like(LINEAR_GRID, action[0]), LINEAR_GRID], axis=1))
         with torch.no_grad():
-            q_values = torch.min(*self.model.critic(observations, actions)).squeeze(-1).numpy()
-        nearest = int(np.argmin(np.abs(LINEAR_GRID - action[1])))
+            q1, q2 = (q.squeeze(-1).numpy() for q in self.model.critic(observations, actions))
+        q_values = np.minimum(q1, q2)
+        stop, nearest = len(LINEAR_GRID) // 2, int(np.argmin(np.abs(LINEAR_GRID - action[1])))
         self.best_speeds.append(abs(float(LINEAR_GRID[q_values.argmax()])) * self.max_linear_velocity)
-        self.preferences.append(float(q_values[len(LINEAR_GRID) // 2] - q_values[nearest]))
+        self.preferences.append(float(q_values[stop] - q_values[nearest]))
+        mean_q = (q1 + q2) / 2
+        self.mean_preferences.append(float(mean_q[stop] - mean_q[nearest]))
+        self.disagreements.append((float(abs(q1[stop] - q2[stop])), float(abs(q1[nearest] - q2[nearest]))))
 
     def summary(self) -> dict[str, float]:
-        """Mean critic-preferred speed (m/s), mean Q(v=0) - Q(policy v), and how often that is > 0."""
+        """Mean critic-preferred speed (m/s), mean Q(v=0) - Q(policy v) and how often that is > 0, the same
+        difference of the two critics' mean instead of their minimum, and the critics' mean |Q1 - Q2| at v = 0
+        and at the policy's v. The minimum is the mean less half of |Q1 - Q2|, so where the critics disagree
+        more about stopping than about driving, the minimum ranks stopping lower than either critic does."""
         preferences = np.array(self.preferences)
+        disagreements = np.array(self.disagreements)
         return {
             "critic_best_speed": float(np.mean(self.best_speeds)),
             "q_stop_minus_policy": float(preferences.mean()),
             "stop_preferred": float((preferences > 0).mean()),
+            "mean_q_stop_minus_policy": float(np.mean(self.mean_preferences)),
+            "disagreement_stop": float(disagreements[:, 0].mean()),
+            "disagreement_policy": float(disagreements[:, 1].mean()),
         }
 
 
@@ -165,6 +180,9 @@ COLUMNS = (
     ("critic's best abs(v)", "critic/critic_best_speed", "{:.2f}", True),
     ("Q(v=0) - Q(policy v)", "critic/q_stop_minus_policy", "{:.3f}", True),
     ("states where Q(v=0) is higher", "critic/stop_preferred", "{:.0%}", True),
+    ("same, mean of the critics", "critic/mean_q_stop_minus_policy", "{:.3f}", True),
+    ("abs(Q1 - Q2) at v=0", "critic/disagreement_stop", "{:.3f}", True),
+    ("abs(Q1 - Q2) at policy v", "critic/disagreement_policy", "{:.3f}", True),
 )
 
 

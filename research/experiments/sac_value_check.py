@@ -23,6 +23,9 @@ and the critic's ``min(Q1, Q2)`` at the action taken, and computes the Monte-Car
   Bellman target makes Q estimate (alpha the run's final entropy coefficient);
 - discounted: the same without the entropy terms (for the static head too).
 
+It also reports the critics' mean disagreement ``|Q1 - Q2|`` at the actions taken (SAC's target takes the
+smaller of the two, ``(Q1 + Q2) / 2 - |Q1 - Q2| / 2``).
+
 Steps whose look-ahead reaches past the episode's end are left out of both (only ``t < length -
 --lookahead``; gamma^460 is below 0.01), since the env truncates at its time limit and SAC bootstraps
 there. Per run and task set it reports the mean critic bias ``Q - G_soft`` with its standard error over
@@ -90,23 +93,29 @@ def entropy_coefficient(model: SAC) -> float:
 
 def policy_episode(model: SAC, env: gym.Env, seed: int) -> dict[str, np.ndarray]:
     """One episode of the SAC's stochastic policy from ``env.reset(seed=seed)``: per step the reward, the
-    log-probability of the sampled action and the critic's ``min(Q1, Q2)`` of it."""
+    log-probability of the sampled action, the critic's ``min(Q1, Q2)`` of it and ``|Q1 - Q2|``."""
     th.manual_seed(seed)
     observation, _ = env.reset(seed=seed)
-    rewards, log_probs, q_values = [], [], []
+    rewards, log_probs, q_values, disagreements = [], [], [], []
     done = False
     while not done:
         obs_tensor, _ = model.policy.obs_to_tensor(observation)
         with th.no_grad():
             action, log_prob = model.actor.action_log_prob(obs_tensor)
-            q_value = th.min(th.cat(model.critic(obs_tensor, action), dim=1), dim=1).values
+            q1, q2 = model.critic(obs_tensor, action)
         env_action = model.policy.unscale_action(action.cpu().numpy())[0]
         observation, reward, terminated, truncated, _ = env.step(env_action)
         rewards.append(float(reward))
         log_probs.append(float(log_prob.item()))
-        q_values.append(float(q_value.item()))
+        q_values.append(min(float(q1.item()), float(q2.item())))
+        disagreements.append(abs(float(q1.item()) - float(q2.item())))
         done = terminated or truncated
-    return {"rewards": np.array(rewards), "log_probs": np.array(log_probs), "q_values": np.array(q_values)}
+    return {
+        "rewards": np.array(rewards),
+        "log_probs": np.array(log_probs),
+        "q_values": np.array(q_values),
+        "q_disagreements": np.array(disagreements),
+    }
 
 
 def static_episode(env: gym.Env, seed: int) -> np.ndarray:
@@ -134,6 +143,7 @@ def task_row(model: SAC, env: gym.Env, seed: int, gamma: float, alpha: float, lo
     return {
         "return": float(episode["rewards"].sum()),
         "mean_q": float(episode["q_values"][:kept].mean()),
+        "mean_q_disagreement": float(episode["q_disagreements"][:kept].mean()),
         "mean_soft_return_to_go": float(soft[:kept].mean()),
         "mean_discounted_return_to_go": float(plain[:kept].mean()),
         "static_return": float(static_rewards.sum()),
@@ -177,6 +187,7 @@ def run_value_check(run_dir: pathlib.Path, task_set: str, n_tasks: int, lookahea
         "mean_soft_return_to_go": float(soft.mean()),
         "critic_bias": float((q - soft).mean()),
         "critic_bias_standard_error": standard_error(q - soft),
+        "critic_disagreement": mean("mean_q_disagreement"),
         "spearman_q_vs_soft_return_over_tasks": float(spearmanr(q, soft).statistic) if n_tasks > 2 else None,
         "policy_return": mean("return"),
         "static_return": mean("static_return"),
@@ -236,14 +247,16 @@ def main() -> None:
         "runs": {str(run): run_value_check(run, args.task_set, args.n_tasks, args.lookahead) for run in args.runs},
     }
     print(
-        "| run | alpha | mean Q | mean soft G | Q - G (s.e.) | Spearman(Q, G) over tasks | return: policy / static "
-        "| policy - static (s.e.), tasks below | discounted G: policy / static |"
+        "| run | alpha | mean Q | mean soft G | Q - G (s.e.) | abs(Q1 - Q2) "
+        "| Spearman(Q, G) over tasks | return: policy / static | policy - static (s.e.), tasks below "
+        "| discounted G: policy / static |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for run, row in summary["runs"].items():
         print(
             f"| {run} | {row['alpha']:.3f} | {row['mean_q']:.1f} | {row['mean_soft_return_to_go']:.1f} "
             f"| {row['critic_bias']:+.1f} ({fmt(row['critic_bias_standard_error'])}) "
+            f"| {row['critic_disagreement']:.2f} "
             f"| {fmt(row['spearman_q_vs_soft_return_over_tasks'], '.2f')} "
             f"| {row['policy_return']:.1f} / {row['static_return']:.1f} "
             f"| {row['return_minus_static']:+.0f} ({fmt(row['return_minus_static_standard_error'], '.0f')}), "
