@@ -22,7 +22,9 @@ minimum Q(s, (angular, v)) at the policy's angular action over a grid of linear 
 linear speed at which that Q is highest and Q(s, v = 0) - Q(s, policy's v): if the critic resolved the speed
 cost, its best speed would be 0 and the difference positive on velocity-weighted tasks. The same difference
 of the two critics' mean, and their disagreement |Q1 - Q2| at v = 0 and at the policy's v, say whether it is
-the minimum (SAC's pessimism, larger where the critics disagree) that ranks stopping below driving.
+the minimum taken at the probed state (lower where the critics disagree more) that ranks stopping below
+driving. Pessimism that the minimum puts into the training target is inside both critics; this cannot
+separate it.
 
     python -m research.experiments.nav_speed_probe RUN_DIR [RUN_DIR ...] \
         --out research/results/diagnostics/nav_speed_probe.md

@@ -19,16 +19,17 @@ episode of the final policy (actions sampled, as in training) and one of the sta
 action) from the same start state. Per policy step ``t`` it records the reward, the policy's log-probability
 and the critic's ``min(Q1, Q2)`` at the action taken, and computes the Monte-Carlo returns-to-go:
 
-- soft: ``G_t = r_t + sum_{k>=1} gamma^k (r_{t+k} - alpha log pi(a_{t+k} | s_{t+k}))``, what SAC's soft
-  Bellman target makes Q estimate (alpha the run's final entropy coefficient);
+- soft: ``G_t = r_t + sum_{k>=1} gamma^k (r_{t+k} - alpha log pi(a_{t+k} | s_{t+k}))``, SAC's soft Bellman
+  target unrolled along the episode, i.e. the value an exact critic of this policy would give (alpha the
+  run's final entropy coefficient);
 - discounted: the same without the entropy terms (for the static head too).
 
 It also reports the critics' mean disagreement ``|Q1 - Q2|`` at the actions taken (SAC's target takes the
 smaller of the two, ``(Q1 + Q2) / 2 - |Q1 - Q2| / 2``).
 
-Steps whose look-ahead reaches past the episode's end are left out of both (only ``t < length -
---lookahead``; gamma^460 is below 0.01), since the env truncates at its time limit and SAC bootstraps
-there. Per run and task set it reports the mean critic bias ``Q - G_soft`` with its standard error over
+In a truncated episode, steps whose look-ahead reaches past its end are left out of both (only ``t <
+length - --lookahead``; gamma^460 is below 0.01), since SAC bootstraps at a time limit; a terminated episode
+keeps every step. Per run and task set it reports the mean critic bias ``Q - G_soft`` with its standard error over
 tasks, the rank correlation over tasks of mean Q with mean G_soft (whether the critic orders the tasks),
 for the policy and for the static head the mean undiscounted episode return and the mean discounted
 return-to-go, and the policy's return minus the static head's (mean, standard error, tasks below). Per-task
@@ -93,11 +94,13 @@ def entropy_coefficient(model: SAC) -> float:
 
 def policy_episode(model: SAC, env: gym.Env, seed: int) -> dict[str, np.ndarray]:
     """One episode of the SAC's stochastic policy from ``env.reset(seed=seed)``: per step the reward, the
-    log-probability of the sampled action, the critic's ``min(Q1, Q2)`` of it and ``|Q1 - Q2|``."""
+    log-probability of the sampled action, the critic's ``min(Q1, Q2)`` of it and ``|Q1 - Q2|``, and whether
+    the episode terminated (rather than being truncated). Seeds torch's global generator with ``seed``, so
+    the sampled actions repeat."""
     th.manual_seed(seed)
     observation, _ = env.reset(seed=seed)
     rewards, log_probs, q_values, disagreements = [], [], [], []
-    done = False
+    done = terminated = False
     while not done:
         obs_tensor, _ = model.policy.obs_to_tensor(observation)
         with th.no_grad():
@@ -111,6 +114,7 @@ def policy_episode(model: SAC, env: gym.Env, seed: int) -> dict[str, np.ndarray]
         disagreements.append(abs(float(q1.item()) - float(q2.item())))
         done = terminated or truncated
     return {
+        "terminated": bool(terminated),
         "rewards": np.array(rewards),
         "log_probs": np.array(log_probs),
         "q_values": np.array(q_values),
@@ -118,16 +122,30 @@ def policy_episode(model: SAC, env: gym.Env, seed: int) -> dict[str, np.ndarray]
     }
 
 
-def static_episode(env: gym.Env, seed: int) -> np.ndarray:
-    """The rewards of one episode of the zero action from ``env.reset(seed=seed)``."""
+def static_episode(env: gym.Env, seed: int) -> tuple[np.ndarray, bool]:
+    """The rewards of one episode of the zero action from ``env.reset(seed=seed)``, and whether it terminated."""
     env.reset(seed=seed)
     action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    rewards, done = [], False
+    rewards, done, terminated = [], False, False
     while not done:
         _, reward, terminated, truncated, _ = env.step(action)
         rewards.append(float(reward))
         done = terminated or truncated
-    return np.array(rewards)
+    return np.array(rewards), bool(terminated)
+
+
+def kept_steps(length: int, terminated: bool, lookahead: int) -> int:
+    """How many leading steps of an episode have a complete return-to-go: all of a terminated episode (nothing
+    follows its end), the first ``length - lookahead`` of a truncated one (SAC bootstraps past a time limit,
+    which the replay cannot)."""
+    if terminated:
+        return length
+    if length <= lookahead:
+        raise ValueError(
+            f"a truncated episode of {length} steps keeps no step whose look-ahead of {lookahead} steps stays "
+            f"inside it; pass a --lookahead below {length}."
+        )
+    return length - lookahead
 
 
 def task_row(model: SAC, env: gym.Env, seed: int, gamma: float, alpha: float, lookahead: int) -> dict[str, float]:
@@ -136,10 +154,10 @@ def task_row(model: SAC, env: gym.Env, seed: int, gamma: float, alpha: float, lo
     episode = policy_episode(model, env, seed)
     soft = returns_to_go(episode["rewards"], gamma, entropy_bonus=-alpha * episode["log_probs"])
     plain = returns_to_go(episode["rewards"], gamma)
-    static_rewards = static_episode(env, seed)
+    static_rewards, static_terminated = static_episode(env, seed)
     static_plain = returns_to_go(static_rewards, gamma)
-    kept = max(len(episode["rewards"]) - lookahead, 1)
-    kept_static = max(len(static_rewards) - lookahead, 1)
+    kept = kept_steps(len(episode["rewards"]), episode["terminated"], lookahead)
+    kept_static = kept_steps(len(static_rewards), static_terminated, lookahead)
     return {
         "return": float(episode["rewards"].sum()),
         "mean_q": float(episode["q_values"][:kept].mean()),
@@ -156,13 +174,13 @@ def run_value_check(run_dir: pathlib.Path, task_set: str, n_tasks: int, lookahea
     """Every task's row (``task_row``) and the run's summary over them."""
     config = read_config(run_dir)
     if config.algo not in MULTITASK_ALGORITHMS:
-        raise SystemExit(f"{run_dir} is a run of {config.algo}; this script reads {', '.join(MULTITASK_ALGORITHMS)}.")
+        raise ValueError(f"{run_dir} is a run of {config.algo}; this script reads {', '.join(MULTITASK_ALGORITHMS)}.")
     model = SAC.load(require_file(run_dir / "model.zip", "the run has not finished"), device="cpu")
     _, task_settings = split_multitask(config.hyperparams)
     train_tasks, test_tasks = task_sets(config.make_env, task_settings)
     tasks = train_tasks if task_set == "train" else test_tasks
     if not 1 <= n_tasks <= len(tasks):
-        raise SystemExit(f"--n-tasks must be in [1, {len(tasks)}] (the run's {task_set} tasks), got {n_tasks}.")
+        raise ValueError(f"--n-tasks must be in [1, {len(tasks)}] (the run's {task_set} tasks), got {n_tasks}.")
     env = observed_env(config.make_env(), observe_task=config.algo == "oracle_sac")
     gamma, alpha = float(model.gamma), entropy_coefficient(model)
     rows = []
@@ -199,7 +217,9 @@ def run_value_check(run_dir: pathlib.Path, task_set: str, n_tasks: int, lookahea
         "tasks": rows,
     }
     if config.env_id == GAZE_NONLINEAR:
-        summary["movement_cost"] = movement_cost_relation(config.make_env(), tasks[:n_tasks], versus_static)
+        slope_env = config.make_env()
+        summary["movement_cost"] = movement_cost_relation(slope_env, tasks[:n_tasks], versus_static)
+        slope_env.close()
     return summary
 
 
@@ -241,11 +261,14 @@ def main() -> None:
     args = parser.parse_args()
     if args.lookahead < 0:
         parser.error(f"--lookahead must be >= 0, got {args.lookahead}")
+    if args.n_tasks < 1:
+        parser.error(f"--n-tasks must be >= 1, got {args.n_tasks}")
     th.set_num_threads(1)
-    summary = {
-        "lookahead": args.lookahead,
-        "runs": {str(run): run_value_check(run, args.task_set, args.n_tasks, args.lookahead) for run in args.runs},
-    }
+    try:
+        runs = {str(run): run_value_check(run, args.task_set, args.n_tasks, args.lookahead) for run in args.runs}
+    except ValueError as error:
+        parser.error(str(error))
+    summary = {"lookahead": args.lookahead, "runs": runs}
     print(
         "| run | alpha | mean Q | mean soft G | Q - G (s.e.) | abs(Q1 - Q2) "
         "| Spearman(Q, G) over tasks | return: policy / static | policy - static (s.e.), tasks below "
