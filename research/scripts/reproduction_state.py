@@ -34,6 +34,7 @@ from sb3_pearl_zoo.plots.runs import (
     LEVEL_ALGOS,
     PEARL_ALGOS,
     PER_TASK_ALGOS,
+    Evaluations,
     PlotError,
     algo_name,
     cell_problems,
@@ -106,8 +107,15 @@ def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str:
     return "+".join(cpu_letter(name) for name in names)
 
 
-def seed_result(run_dir: pathlib.Path, algo: str, last: int, noted: dict[str, str] | None = None) -> SeedResult:
-    """Read one run folder's scores, CPU and CPU minutes (``noted``: CPUs of runs that did not record theirs)."""
+def seed_result(
+    run_dir: pathlib.Path,
+    algo: str,
+    last: int,
+    noted: dict[str, str] | None = None,
+    own: Evaluations | None = None,
+) -> SeedResult:
+    """Read one run folder's scores, CPU and CPU minutes (``noted``: CPUs of runs that did not record theirs;
+    ``own``: the run's evaluations when the caller has already loaded them)."""
     config = load_config(run_dir)
     seed = config.get("seed")
     if not isinstance(seed, int) or seed not in SEEDS:
@@ -115,7 +123,8 @@ def seed_result(run_dir: pathlib.Path, algo: str, last: int, noted: dict[str, st
             f"{run_dir / 'config.yml'} has seed {seed!r}; the state table has columns for seeds "
             f"{', '.join(map(str, SEEDS))} only."
         )
-    own = load_evaluations(run_dir, algo)
+    if own is None:
+        own = load_evaluations(run_dir, algo)
     mean_estimate = None
     if algo in PEARL_ALGOS and "mean" in ((config.get("eval") or {}).get("also") or []):
         mean_estimate = float(final_scores([load_evaluations(run_dir, algo, posterior="mean")], last).mean())
@@ -142,12 +151,15 @@ def collect(results: pathlib.Path, last: int) -> dict[str, dict[str, dict[int, S
     noted = noted_cpus(results)
     for (algo, slug), run_dirs in run_folders(results).items():
         env_id = slug_env_id(slug, run_dirs[0])
-        problems = cell_problems(algo, [load_evaluations(run_dir, algo) for run_dir in run_dirs])
+        evaluations = [load_evaluations(run_dir, algo) for run_dir in run_dirs]
+        problems = cell_problems(algo, evaluations)
         if problems:
             raise PlotError(
                 f"The runs of {algo} on {env_id} are not seeds of one finished cell: " + "; ".join(problems)
             )
-        results_by_seed = [seed_result(run_dir, algo, last, noted) for run_dir in run_dirs]
+        results_by_seed = [
+            seed_result(run_dir, algo, last, noted, own) for run_dir, own in zip(run_dirs, evaluations, strict=True)
+        ]
         cells.setdefault(env_id, {})[algo] = {result.seed: result for result in results_by_seed}
     return cells
 
