@@ -136,6 +136,24 @@ REFERENCE_POLICIES: dict[str, tuple[str, dict[str, Policy]]] = {
 }
 
 
+# Envs whose hand-written policies do not read the task: the better of them on each task is what a policy that
+# knows the task earns by choosing between them, a floor for what task inference is worth there.
+TASK_AWARE_CHOICES = {
+    "SocialRL/GazeControl-v0": ("static head", "speaker tracker"),
+    "SocialRL/GazeControlNonLinear-v0": ("static head", "speaker tracker"),
+    "SocialRL/SocialNavigation-v0": ("static robot", "goal seeker with avoidance"),
+}
+
+
+def task_aware_choice(returns: dict[str, np.ndarray]) -> np.ndarray:
+    """Per task, the highest of the policies' returns on it (all arrays over the same tasks)."""
+    if len({len(values) for values in returns.values()}) != 1:
+        raise ValueError(
+            f"the policies' returns cover different numbers of tasks: { {k: len(v) for k, v in returns.items()} }"
+        )
+    return np.max(np.stack(list(returns.values())), axis=0)
+
+
 def evaluate(env_id: str, policy: Policy, tasks: list) -> tuple[np.ndarray, dict[str, float]]:
     """One episode per task; returns the episode returns and the mean per-episode sum of each component."""
     env = gym.make(env_id)
@@ -188,14 +206,22 @@ def main() -> None:
     rows, components = [], []
     for env_id, (picture, policies) in REFERENCE_POLICIES.items():
         tasks = gym.make(env_id).unwrapped.sample_tasks(N_TEST_TASKS, seed=test_seed)
+        per_task = {}
         for name, policy in policies.items():
             start = time.perf_counter()
             returns, sums = evaluate(env_id, policy, tasks)
+            per_task[name] = returns
             rows.append(f"| `{env_id}` | {name} | {returns.mean():.1f} ± {returns.std():.1f} |")
             convex = env_id in CONVEX_WEIGHT_TASKS
             components.append(f"| `{env_id}` | {name} | {format_components(sums, convex)} |")
             elapsed = time.perf_counter() - start
             print(f"{env_id:34s} {name:28s} {returns.mean():9.1f} ± {returns.std():7.1f}  ({elapsed:.1f} s)")
+        if env_id in TASK_AWARE_CHOICES:
+            names = TASK_AWARE_CHOICES[env_id]
+            best = task_aware_choice({name: per_task[name] for name in names})
+            rows.append(
+                f"| `{env_id}` | the better of {' and '.join(names)} per task | {best.mean():.1f} ± {best.std():.1f} |"
+            )
         draw(env_id, list(policies.values())[-1], tasks[0], image_dir / f"{picture}.png")
 
     speeds = [
@@ -240,7 +266,9 @@ observation, action, reward, episode end and arguments. All envs register on `im
 One episode on each of the 20 meta-test tasks (`sample_tasks(20, seed=derive_task_seeds(0)[1])`),
 `reset(seed=i)` for task `i`; mean ± standard deviation over the tasks. The hand-written policies other
 than "random", "static" and "task-blind" read the env's internal state (the task or the people), so they
-show what the scene allows rather than what a learner observes.
+show what the scene allows rather than what a learner observes. "The better of A and B per task" picks, on
+each task, whichever of the two policies returns more there: what knowing the task is worth to a policy that
+only chooses between them (neither reads the task).
 
 | env | policy | return |
 |---|---|---|
