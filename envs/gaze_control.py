@@ -85,6 +85,13 @@ SPEAKER_REWARD = 2.0
 UNSEEN_SPEAKER_PENALTY = -0.5
 MOVEMENT_WEIGHT = 16.0
 MOVEMENT_PENALTIES = ("displacement", "action")
+# Oracle task encodings of the non-linear tasks: the MLP's parameters, or the reward it gives on a grid of
+# component values that the scene produces (a face or two in view, an unseen / no / one speaker, no, some
+# and fast movement), which a policy can use without inverting the MLP.
+TASK_ENCODINGS = ("weights", "values")
+ENCODING_GRID = tuple(
+    itertools.product((0.0, 1.6, 3.3), (UNSEEN_SPEAKER_PENALTY, 0.0, SPEAKER_REWARD), (0.0, -1.0, -2.5))
+)
 
 
 def gaze_reward_components(
@@ -240,11 +247,14 @@ class GazeControlNonLinearConfig(GazeControlConfig):
     :param hidden_layers_range: interval of the number of hidden layers.
     :param hidden_units_range: interval of the width of each hidden layer.
     :param sigmoid_probability: probability that a hidden layer's activation is a sigmoid.
+    :param task_encoding: what ``encode_task`` gives an oracle: ``"weights"`` (default; the MLP's parameters)
+        or ``"values"`` (the reward at the 27 component values of ``ENCODING_GRID``).
     """
 
     hidden_layers_range: tuple[int, int] = (1, 3)
     hidden_units_range: tuple[int, int] = (4, 6)
     sigmoid_probability: float = 0.75
+    task_encoding: str = "weights"
 
     def __post_init__(self) -> None:
         """Check the scene's fields, then the MLPs'."""
@@ -254,6 +264,7 @@ class GazeControlNonLinearConfig(GazeControlConfig):
             hidden_layers_range=interval("hidden_layers_range", self.hidden_layers_range, 1, integers=True),
             hidden_units_range=interval("hidden_units_range", self.hidden_units_range, 1, integers=True),
             sigmoid_probability=probability("sigmoid_probability", self.sigmoid_probability),
+            task_encoding=one_of("task_encoding", self.task_encoding, TASK_ENCODINGS),
         )
 
 
@@ -560,6 +571,10 @@ class GazeControlNonLinearEnv(_GazeControlBase):
     :param hidden_layers_range: interval of the number of hidden layers.
     :param hidden_units_range: interval of the width of each hidden layer.
     :param sigmoid_probability: probability that a hidden layer's activation is a sigmoid.
+    :param task_encoding: the oracle's view of a task (``encode_task``): ``"weights"`` (default), the MLP's
+        parameters zero-padded to the largest MLP, or ``"values"``, the reward at the 27 component values of
+        ``ENCODING_GRID``. From the weights, what a task pays for a face, a speaker or movement is a
+        non-linear function an oracle must learn; the values state it.
 """
         + _DOCSTRING_COMMON
     )
@@ -575,6 +590,7 @@ class GazeControlNonLinearEnv(_GazeControlBase):
         self.hidden_layers_range = config.hidden_layers_range
         self.hidden_units_range = config.hidden_units_range
         self.sigmoid_probability = config.sigmoid_probability
+        self.task_encoding = config.task_encoding
         super().__init__(render_mode=render_mode, config=config)
 
     def sample_tasks(self, n: int, seed: int) -> list[dict[str, Any]]:
@@ -629,18 +645,25 @@ class GazeControlNonLinearEnv(_GazeControlBase):
 
     @property
     def task_encoding_size(self) -> int:
-        """Length of :meth:`encode_task` (121 with the default ranges)."""
+        """Length of :meth:`encode_task`: with ``"weights"`` 121 for the default ranges, with ``"values"`` 27."""
+        if self.task_encoding == "values":
+            return len(ENCODING_GRID)
         layers, width, inputs = self.hidden_layers_range[1], self.hidden_units_range[1], len(COMPONENT_NAMES)
         hidden = (inputs + 1) * width + (layers - 1) * (width + 1) * width
         return hidden + (width + 1) + 2 * layers
 
     def encode_task(self, task: dict[str, Any]) -> np.ndarray:
-        """The task as a fixed-length vector for an oracle policy: the MLP zero-padded to the largest one.
+        """The task as a fixed-length vector for an oracle policy, as ``task_encoding`` says.
+
+        ``"values"``: the task's reward at each (vis, aud, mov) of ``ENCODING_GRID``. ``"weights"``: the MLP
+        zero-padded to the largest one, as follows.
 
         The hidden layers fill the first of ``hidden_layers_range[1]`` slots, each a (weights, biases)
         block padded to ``hidden_units_range[1]`` units (an unused slot is all zeros); then the output
         layer, padded the same way; then per slot a "used" flag and a "sigmoid" flag.
         """
+        if self.task_encoding == "values":
+            return np.array([mlp_reward(task, point) for point in ENCODING_GRID], dtype=np.float32)
         n_slots, width = self.hidden_layers_range[1], self.hidden_units_range[1]
         weights, biases = task["weights"], task["biases"]
         n_hidden = len(weights) - 1
@@ -663,11 +686,16 @@ class GazeControlNonLinearEnv(_GazeControlBase):
         return np.concatenate([*blocks, output, flags.reshape(-1)]).astype(np.float32)
 
     def combine(self, components: dict[str, float]) -> float:
-        hidden = np.array([components["vis"], components["aud"], components["mov"]])
-        layers = list(zip(self._task["weights"], self._task["biases"], strict=True))
-        for (w, b), use_sigmoid in zip(layers[:-1], self._task["sigmoid"], strict=True):
-            hidden = hidden @ w + b
-            if use_sigmoid:
-                hidden = 1.0 / (1.0 + np.exp(-hidden))
-        w, b = layers[-1]
-        return float((hidden @ w + b)[0])
+        return mlp_reward(self._task, (components["vis"], components["aud"], components["mov"]))
+
+
+def mlp_reward(task: dict[str, Any], components: tuple[float, float, float]) -> float:
+    """A non-linear task's reward ``f(vis, aud, mov)``: its MLP applied to the three components."""
+    hidden = np.array(components, dtype=np.float64)
+    layers = list(zip(task["weights"], task["biases"], strict=True))
+    for (w, b), use_sigmoid in zip(layers[:-1], task["sigmoid"], strict=True):
+        hidden = hidden @ np.asarray(w) + np.asarray(b)
+        if use_sigmoid:
+            hidden = 1.0 / (1.0 + np.exp(-hidden))
+    w, b = layers[-1]
+    return float((hidden @ np.asarray(w) + np.asarray(b))[0])

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from envs.gaze_control import (
+    ENCODING_GRID,
     LANDMARK_NAMES,
     SKELETON_TEMPLATE,
     GazeControlConfig,
@@ -17,6 +18,7 @@ from envs.gaze_control import (
     GazeControlNonLinearEnv,
     gaze_reward_components,
 )
+from sb3_pearl.common.task_wrappers import TaskEncodingWrapper
 
 STILL = {"jitter_std": (0.0, 0.0), "walk_probability": 0.0, "speak_start_probability": 0.0}
 STILL_SPEAKERS = {**STILL, "speak_stop_probability": 0.0}
@@ -281,7 +283,12 @@ DOCUMENTED_DEFAULTS = {
     "unseen_speaker_penalty": -0.5,
     "start_head": None,
 }
-NON_LINEAR_DEFAULTS = {"hidden_layers_range": (1, 3), "hidden_units_range": (4, 6), "sigmoid_probability": 0.75}
+NON_LINEAR_DEFAULTS = {
+    "hidden_layers_range": (1, 3),
+    "hidden_units_range": (4, 6),
+    "sigmoid_probability": 0.75,
+    "task_encoding": "weights",
+}
 
 
 def test_config_defaults_are_the_documented_ones():
@@ -341,3 +348,34 @@ def test_rewards_are_the_recorded_ones(env_class):
     rng = np.random.default_rng(0)
     rewards = [env.step(rng.uniform(-1, 1, 2).astype(np.float32))[1] for _ in RECORDED_REWARDS[env_class]]
     np.testing.assert_allclose(rewards, RECORDED_REWARDS[env_class], rtol=1e-12)
+
+
+def test_the_values_encoding_is_the_tasks_reward_on_the_encoding_grid():
+    env = GazeControlNonLinearEnv(task_encoding="values")
+    task = env.sample_tasks(1, seed=3)[0]
+    encoding = env.encode_task(task)
+    assert encoding.shape == (env.task_encoding_size,) == (len(ENCODING_GRID),) == (27,)
+    env.set_task(task)
+    for value, (vis, aud, mov) in zip(encoding, ENCODING_GRID, strict=True):
+        assert value == pytest.approx(env.combine({"vis": vis, "aud": aud, "mov": mov}), rel=1e-6)
+    other = env.sample_tasks(2, seed=4)
+    assert not np.allclose(env.encode_task(other[0]), env.encode_task(other[1]))
+
+
+def test_the_default_encoding_stays_the_padded_weights_and_a_bad_name_is_refused():
+    weights = GazeControlNonLinearEnv()
+    task = weights.sample_tasks(1, seed=3)[0]
+    assert weights.task_encoding_size == 121 == weights.encode_task(task).shape[0]
+    first_row = np.asarray(task["weights"][0])[0]  # the first input's weights into the first hidden layer
+    np.testing.assert_allclose(weights.encode_task(task)[: len(first_row)], first_row, rtol=1e-6)
+    with pytest.raises(ValueError, match="task_encoding must be one of weights, values, got 'slopes'"):
+        GazeControlNonLinearEnv(task_encoding="slopes")
+
+
+def test_an_oracle_observes_the_values_encoding_after_the_scene():
+    env = TaskEncodingWrapper(GazeControlNonLinearEnv(task_encoding="values"))
+    task = env.unwrapped.sample_tasks(1, seed=5)[0]
+    env.unwrapped.set_task(task)
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (996 + 27,)
+    np.testing.assert_allclose(observation[996:], env.unwrapped.encode_task(task))

@@ -13,11 +13,17 @@ cell is completed before the other variants start), then PEARL, Vanilla PEARL an
 families, then MAML-PPO and RL2. PEARL runs force
 fp32 and also score the paper's mean estimate (``--eval-also mean``); SAC-200 is carried over from the first
 grid (its configuration did not change).
+
+Beside the grid the queue carries the side runs of ``SIDE_STUDIES`` (their own run and results folders, left
+out once exported the same way): an oracle SAC on non-linear gaze told each task as its reward on a grid of
+component values (``task_encoding: values``) instead of the MLP's weights, to see whether that family's weak
+oracle is the encoding. Its seed 0 runs after RBF-PEARL's racer seeds, seeds 1-2 after the grid.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import pathlib
 import shlex
 import sys
@@ -33,6 +39,27 @@ NAVIGATION, RACER = "SocialRL/SocialNavigation-v0", "SocialRL/Racer-v0"
 REFERENCES = ("rbf_pearl", "blind_sac", "oracle_sac")
 PEARL_OVERRIDES = ["precision:fp32"]
 PEARL_ALSO = ["mean"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SideStudy:
+    """Runs beside the grid: one algorithm on one env with ``overrides``, into their own folders."""
+
+    name: str
+    algo: str
+    env_id: str
+    overrides: tuple[str, ...]
+    results: pathlib.Path
+
+
+ORACLE_VALUES = SideStudy(
+    "oracle_values",
+    "oracle_sac",
+    NONLINEAR,
+    ("env_kwargs.task_encoding:values",),
+    pathlib.Path("research/results/oracle_values"),
+)
+SIDE_STUDIES = (ORACLE_VALUES,)
 
 
 def planned_cells() -> list[tuple[str, str, int]]:
@@ -82,6 +109,22 @@ def queue_line(algo: str, env_id: str, seed: int, code: str, python: str, log_fo
     return f"cd {shlex.quote(code)} && {shlex.join(command)}"
 
 
+def side_line(study: SideStudy, seed: int, code: str, python: str, log_folder: str) -> str:
+    """The shell line of one seed of a side study (``log_folder``: the runs folder above the study's own)."""
+    folder = str(pathlib.Path(log_folder).parent / study.name)
+    command = [python, "sweep.py", "--algos", study.algo, "--envs", study.env_id, "--seeds", str(seed)]
+    command += ["--num-cpus", "1", "--continue", "-f", folder, "-params", *study.overrides]
+    return f"cd {shlex.quote(code)} && {shlex.join(command)}"
+
+
+def side_is_exported(study: SideStudy, seed: int) -> bool:
+    """Whether the study's results folder holds a run of this seed's configuration."""
+    config = resolve_config(
+        study.algo, study.env_id, seed=seed, overrides=parse_overrides(study.overrides), device="cpu"
+    )
+    return find_run(study.results, config) is not None
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--code", default=".", help="checkout the runs use (a worktree that edits do not touch)")
@@ -90,9 +133,27 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--results", type=pathlib.Path, default=RESULTS, help="the exported runs to skip")
     args = parser.parse_args(argv)
     remaining = [cell for cell in planned_cells() if not is_exported(*cell, args.results)]
-    for cell in remaining:
-        print(queue_line(*cell, args.code, args.python, args.log_folder))
-    print(f"{len(remaining)} of {len(planned_cells())} cells to run.", file=sys.stderr)
+    lines = [queue_line(*cell, args.code, args.python, args.log_folder) for cell in remaining]
+    # Side runs: seed 0 right after RBF-PEARL's racer seeds (or first, once those are done), seeds 1-2 last.
+    after = remaining_index_after_racer(remaining)
+    early, late = [], []
+    for study in SIDE_STUDIES:
+        for seed in (0, 1, 2):
+            if not side_is_exported(study, seed):
+                (early if seed == 0 else late).append(side_line(study, seed, args.code, args.python, args.log_folder))
+    lines = lines[:after] + early + lines[after:] + late
+    for line in lines:
+        print(line)
+    print(
+        f"{len(remaining)} of {len(planned_cells())} cells to run, and {len(early) + len(late)} side runs.",
+        file=sys.stderr,
+    )
+
+
+def remaining_index_after_racer(remaining: list[tuple[str, str, int]]) -> int:
+    """The position after the last of RBF-PEARL's racer seeds 1-2 among ``remaining`` (0 if none is left)."""
+    racer = [index for index, cell in enumerate(remaining) if cell[:2] == ("rbf_pearl", RACER)]
+    return racer[-1] + 1 if racer else 0
 
 
 if __name__ == "__main__":
