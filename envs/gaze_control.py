@@ -85,13 +85,11 @@ SPEAKER_REWARD = 2.0
 UNSEEN_SPEAKER_PENALTY = -0.5
 MOVEMENT_WEIGHT = 16.0
 MOVEMENT_PENALTIES = ("displacement", "action")
-# Oracle task encodings of the non-linear tasks: the MLP's parameters, or the reward it gives on a grid of
-# component values that the scene produces (a face or two in view, an unseen / no / one speaker, no, some
-# and fast movement), which a policy can use without inverting the MLP.
+# Oracle task encodings of the non-linear tasks: the MLP's parameters, or the reward it gives at 27 component
+# values (see encoding_grid), which a policy can read without having to emulate the MLP.
 TASK_ENCODINGS = ("weights", "values")
-ENCODING_GRID = tuple(
-    itertools.product((0.0, 1.6, 3.3), (UNSEEN_SPEAKER_PENALTY, 0.0, SPEAKER_REWARD), (0.0, -1.0, -2.5))
-)
+# Of the movement component's full-pan value, the "some movement" level of the encoding grid.
+SOME_MOVEMENT = 0.4
 
 
 def gaze_reward_components(
@@ -248,7 +246,7 @@ class GazeControlNonLinearConfig(GazeControlConfig):
     :param hidden_units_range: interval of the width of each hidden layer.
     :param sigmoid_probability: probability that a hidden layer's activation is a sigmoid.
     :param task_encoding: what ``encode_task`` gives an oracle: ``"weights"`` (default; the MLP's parameters)
-        or ``"values"`` (the reward at the 27 component values of ``ENCODING_GRID``).
+        or ``"values"`` (the reward at the 27 component values of :func:`encoding_grid`).
     """
 
     hidden_layers_range: tuple[int, int] = (1, 3)
@@ -573,8 +571,9 @@ class GazeControlNonLinearEnv(_GazeControlBase):
     :param sigmoid_probability: probability that a hidden layer's activation is a sigmoid.
     :param task_encoding: the oracle's view of a task (``encode_task``): ``"weights"`` (default), the MLP's
         parameters zero-padded to the largest MLP, or ``"values"``, the reward at the 27 component values of
-        ``ENCODING_GRID``. From the weights, what a task pays for a face, a speaker or movement is a
-        non-linear function an oracle must learn; the values state it.
+        :func:`encoding_grid` (on a symmetric log scale). From the weights, what a task pays for a face, a
+        speaker or movement is a non-linear function an oracle must learn; the values give it at those
+        points.
 """
         + _DOCSTRING_COMMON
     )
@@ -592,6 +591,7 @@ class GazeControlNonLinearEnv(_GazeControlBase):
         self.sigmoid_probability = config.sigmoid_probability
         self.task_encoding = config.task_encoding
         super().__init__(render_mode=render_mode, config=config)
+        self.encoding_grid = encoding_grid(config)
 
     def sample_tasks(self, n: int, seed: int) -> list[dict[str, Any]]:
         """Draw ``n`` random MLPs; a pure function of ``seed``."""
@@ -647,7 +647,7 @@ class GazeControlNonLinearEnv(_GazeControlBase):
     def task_encoding_size(self) -> int:
         """Length of :meth:`encode_task`: with ``"weights"`` 121 for the default ranges, with ``"values"`` 27."""
         if self.task_encoding == "values":
-            return len(ENCODING_GRID)
+            return len(self.encoding_grid)
         layers, width, inputs = self.hidden_layers_range[1], self.hidden_units_range[1], len(COMPONENT_NAMES)
         hidden = (inputs + 1) * width + (layers - 1) * (width + 1) * width
         return hidden + (width + 1) + 2 * layers
@@ -655,15 +655,18 @@ class GazeControlNonLinearEnv(_GazeControlBase):
     def encode_task(self, task: dict[str, Any]) -> np.ndarray:
         """The task as a fixed-length vector for an oracle policy, as ``task_encoding`` says.
 
-        ``"values"``: the task's reward at each (vis, aud, mov) of ``ENCODING_GRID``. ``"weights"``: the MLP
-        zero-padded to the largest one, as follows.
+        ``"values"``: the task's reward ``r`` at each (vis, aud, mov) of ``self.encoding_grid``, as
+        ``sign(r) log(1 + |r|)`` (the rewards span about -70 to 70 at the grid; the log keeps their order and
+        sign on the scale of the scene's observation). ``"weights"``: the MLP zero-padded to the largest one,
+        as follows.
 
         The hidden layers fill the first of ``hidden_layers_range[1]`` slots, each a (weights, biases)
         block padded to ``hidden_units_range[1]`` units (an unused slot is all zeros); then the output
         layer, padded the same way; then per slot a "used" flag and a "sigmoid" flag.
         """
         if self.task_encoding == "values":
-            return np.array([mlp_reward(task, point) for point in ENCODING_GRID], dtype=np.float32)
+            rewards = np.array([mlp_reward(task, point) for point in self.encoding_grid])
+            return (np.sign(rewards) * np.log1p(np.abs(rewards))).astype(np.float32)
         n_slots, width = self.hidden_layers_range[1], self.hidden_units_range[1]
         weights, biases = task["weights"], task["biases"]
         n_hidden = len(weights) - 1
@@ -687,6 +690,25 @@ class GazeControlNonLinearEnv(_GazeControlBase):
 
     def combine(self, components: dict[str, float]) -> float:
         return mlp_reward(self._task, (components["vis"], components["aud"], components["mov"]))
+
+
+def encoding_grid(config: GazeControlNonLinearConfig) -> tuple[tuple[float, float, float], ...]:
+    """The 27 (vis, aud, mov) points of the ``"values"`` task encoding, from the env's reward constants.
+
+    vis: no face in view, one kept in view (``face_reward - exp(-1)``: seen the step before), two; aud: an
+    unseen speaker, nobody speaking, one speaker in view; mov: none, ``SOME_MOVEMENT`` of a full pan, a full
+    pan (``movement_weight`` times ``pan_step`` with the displacement penalty, times 1 with the action one).
+    With the default constants: vis 0, 1.63, 3.26; aud -0.5, 0, 2; mov 0, -1.02, -2.56.
+    """
+    face = config.face_reward - math.exp(-1.0)
+    full_pan = config.movement_weight * (config.pan_step if config.movement_penalty == "displacement" else 1.0)
+    return tuple(
+        itertools.product(
+            (0.0, face, 2 * face),
+            (config.unseen_speaker_penalty, 0.0, config.speaker_reward),
+            (0.0, -SOME_MOVEMENT * full_pan, -full_pan),
+        )
+    )
 
 
 def mlp_reward(task: dict[str, Any], components: tuple[float, float, float]) -> float:

@@ -256,7 +256,12 @@ CONFIGURED = [
         "SocialRL/GazeControlNonLinear-v0",
         GazeControlNonLinearEnv,
         GazeControlNonLinearConfig,
-        {"hidden_layers_range": (2, 2), "sigmoid_probability": 0.3, "jitter_std": (0.02, 0.0)},
+        {
+            "hidden_layers_range": (2, 2),
+            "sigmoid_probability": 0.3,
+            "jitter_std": (0.02, 0.0),
+            "task_encoding": "values",
+        },
     ),
 ]
 

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from envs.gaze_control import (
-    ENCODING_GRID,
     LANDMARK_NAMES,
     SKELETON_TEMPLATE,
     GazeControlConfig,
@@ -17,6 +16,7 @@ from envs.gaze_control import (
     GazeControlNonLinearConfig,
     GazeControlNonLinearEnv,
     gaze_reward_components,
+    mlp_reward,
 )
 from sb3_pearl.common.task_wrappers import TaskEncodingWrapper
 
@@ -350,14 +350,38 @@ def test_rewards_are_the_recorded_ones(env_class):
     np.testing.assert_allclose(rewards, RECORDED_REWARDS[env_class], rtol=1e-12)
 
 
-def test_the_values_encoding_is_the_tasks_reward_on_the_encoding_grid():
+def test_mlp_reward_applies_the_layers_and_their_activations():
+    # Two hidden layers of one unit, a sigmoid and then the identity, and the linear output layer.
+    task = {
+        "weights": [np.array([[1.0], [2.0], [-1.0]]), np.array([[3.0]]), np.array([[0.5]])],
+        "biases": [np.array([0.5]), np.array([-1.0]), np.array([2.0])],
+        "sigmoid": np.array([True, False]),
+    }
+    hidden = 1.0 / (1.0 + np.exp(-(1.0 * 0.2 + 2.0 * -0.5 - 1.0 * -1.0 + 0.5)))
+    expected = 0.5 * (3.0 * hidden - 1.0) + 2.0
+    assert mlp_reward(task, (0.2, -0.5, -1.0)) == pytest.approx(expected, rel=1e-12)
+
+
+def test_the_encoding_grid_is_the_scenes_component_levels():
+    grid = np.array(GazeControlNonLinearEnv(task_encoding="values").encoding_grid)
+    assert grid.shape == (27, 3)
+    face = 2.0 - np.exp(-1.0)
+    np.testing.assert_allclose(np.unique(grid[:, 0]), [0.0, face, 2 * face])
+    np.testing.assert_allclose(np.unique(grid[:, 1]), [-0.5, 0.0, 2.0])
+    np.testing.assert_allclose(np.unique(grid[:, 2]), [-16 * 0.16, -0.4 * 16 * 0.16, 0.0])
+    literal = np.array(GazeControlNonLinearEnv(task_encoding="values", movement_penalty="action").encoding_grid)
+    np.testing.assert_allclose(np.unique(literal[:, 2]), [-16.0, -6.4, 0.0])  # |a| = 1 costs 16
+
+
+def test_the_values_encoding_is_the_tasks_reward_on_the_encoding_grid_on_a_log_scale():
     env = GazeControlNonLinearEnv(task_encoding="values")
     task = env.sample_tasks(1, seed=3)[0]
     encoding = env.encode_task(task)
-    assert encoding.shape == (env.task_encoding_size,) == (len(ENCODING_GRID),) == (27,)
+    assert encoding.shape == (env.task_encoding_size,) == (27,)
     env.set_task(task)
-    for value, (vis, aud, mov) in zip(encoding, ENCODING_GRID, strict=True):
-        assert value == pytest.approx(env.combine({"vis": vis, "aud": aud, "mov": mov}), rel=1e-6)
+    for value, (vis, aud, mov) in zip(encoding, env.encoding_grid, strict=True):
+        reward = env.combine({"vis": vis, "aud": aud, "mov": mov})
+        assert value == pytest.approx(np.sign(reward) * np.log1p(abs(reward)), rel=1e-6)
     other = env.sample_tasks(2, seed=4)
     assert not np.allclose(env.encode_task(other[0]), env.encode_task(other[1]))
 

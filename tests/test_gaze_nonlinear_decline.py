@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from research.experiments.gaze_nonlinear_decline import meta_test_slopes, run_summary, task_changes
+from research.experiments.gaze_nonlinear_decline import meta_test_slopes, run_summary, task_changes, task_drawing
 
 
 def test_a_tasks_change_is_its_late_mean_minus_its_early_mean(tmp_path):
@@ -42,3 +42,11 @@ def test_the_meta_test_slopes_are_those_of_the_test_tasks_the_seed_draws():
     for name in first:
         np.testing.assert_array_equal(first[name], again[name])
     assert not np.allclose(first["movement_cost"], other["movement_cost"])
+
+
+def test_runs_that_differ_only_in_the_oracles_encoding_draw_the_same_tasks():
+    assert task_drawing({"task_encoding": "values"}) == task_drawing({}) == "{}"
+    assert task_drawing({"hidden_layers_range": [2, 2], "task_encoding": "values"}) != task_drawing({})
+    np.testing.assert_array_equal(
+        meta_test_slopes(0, 2, {"task_encoding": "values"})["movement_cost"], meta_test_slopes(0, 2)["movement_cost"]
+    )

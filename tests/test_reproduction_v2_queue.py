@@ -2,21 +2,46 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shlex
 
 from research.scripts.reproduction_v2_queue import (
+    NAVIGATION,
     NONLINEAR,
     ORACLE_VALUES,
     RACER,
     remaining_index_after_racer,
+    side_is_exported,
     side_line,
 )
+from sb3_pearl_zoo.config import resolve_config
+from sb3_pearl_zoo.config_file import write_config
+from sb3_pearl_zoo.hyperparams import parse_overrides
 
 
-def test_a_side_run_goes_after_rbf_pearls_last_racer_seed_or_first_when_those_are_done():
+def test_a_side_run_goes_after_every_cell_planned_up_to_rbf_pearls_racer_seed_2():
     remaining = [("blind_sac", NONLINEAR, 2), ("rbf_pearl", RACER, 1), ("rbf_pearl", RACER, 2), ("mlp_pearl", RACER, 0)]
     assert remaining_index_after_racer(remaining) == 3
+    # Once RBF-PEARL's racer seeds are done, it still waits for the earlier cells that are left.
+    assert remaining_index_after_racer([("oracle_sac", NAVIGATION, 2), ("mlp_pearl", RACER, 0)]) == 1
     assert remaining_index_after_racer([("mlp_pearl", RACER, 0)]) == 0
+    assert remaining_index_after_racer([("blind_sac", NONLINEAR, 2)]) == 1, "nothing later is left"
+
+
+def test_a_side_run_is_left_out_once_its_results_folder_holds_its_configuration(tmp_path):
+    study = dataclasses.replace(ORACLE_VALUES, results=tmp_path)
+    assert not side_is_exported(study, 0)
+    config = resolve_config(study.algo, study.env_id, seed=0, overrides=parse_overrides(study.overrides), device="cpu")
+    run_dir = tmp_path / "oracle_sac" / "SocialRL-GazeControlNonLinear-v0_1"
+    run_dir.mkdir(parents=True)
+    write_config(run_dir, config, ["sweep.py"])
+    assert side_is_exported(study, 0)
+    assert not side_is_exported(study, 1), "another seed"
+    grid_oracle = resolve_config(study.algo, study.env_id, seed=1, device="cpu")  # the default encoding
+    other = tmp_path / "oracle_sac" / "SocialRL-GazeControlNonLinear-v0_2"
+    other.mkdir()
+    write_config(other, grid_oracle, ["sweep.py"])
+    assert not side_is_exported(study, 1), "the grid's oracle is not the side study's"
 
 
 def test_a_side_line_runs_its_study_into_its_own_folder_beside_the_grids():

@@ -48,12 +48,21 @@ def task_changes(run_dir: pathlib.Path, first: int, last: int) -> np.ndarray:
     return per_task[-last:].mean(axis=0) - per_task[:first].mean(axis=0)
 
 
-def meta_test_slopes(task_seed: int, n_test_tasks: int) -> dict[str, np.ndarray]:
-    """The slopes of the meta-test tasks that ``task_seed`` draws (PEARL's and the SACs' test tasks)."""
-    env = gym.make(ENV_ID)
+def meta_test_slopes(
+    task_seed: int, n_test_tasks: int, env_kwargs: dict[str, Any] | None = None
+) -> dict[str, np.ndarray]:
+    """The slopes of the meta-test tasks that ``task_seed`` draws (PEARL's and the SACs' test tasks) in the env
+    built with ``env_kwargs``."""
+    env = gym.make(ENV_ID, **(env_kwargs or {}))
     tasks = env.unwrapped.sample_tasks(n_test_tasks, seed=derive_task_seeds(task_seed)[1])
     slopes = [task_slopes(env, task) for task in tasks]
     return {name: np.array([slope[name] for slope in slopes]) for name in SLOPES}
+
+
+def task_drawing(env_kwargs: dict[str, Any]) -> str:
+    """The env arguments that decide which tasks are drawn (all but the oracle's ``task_encoding``), as JSON so
+    that runs can be compared; ``json.loads`` gives them back."""
+    return json.dumps({key: value for key, value in env_kwargs.items() if key != "task_encoding"}, sort_keys=True)
 
 
 def run_summary(change: np.ndarray, slopes: dict[str, np.ndarray], movement_cost: float, loss: float) -> dict[str, Any]:
@@ -94,11 +103,17 @@ def main() -> None:
     for run_dir, config in configs.items():
         if config.env_id != ENV_ID:
             parser.error(f"{run_dir} is a run of {config.env_id}; this script reads runs of {ENV_ID}.")
-    task_sets = {(c.hyperparams.get("task_seed", 0), c.hyperparams.get("n_test_tasks", 20)) for c in configs.values()}
+    task_sets = {
+        (c.hyperparams.get("task_seed", 0), c.hyperparams.get("n_test_tasks", 20), task_drawing(c.env_kwargs))
+        for c in configs.values()
+    }
     if len(task_sets) != 1:
-        parser.error(f"the runs meta-test on different test tasks (task_seed, n_test_tasks): {sorted(task_sets)}")
-    task_seed, n_test_tasks = task_sets.pop()
-    slopes = meta_test_slopes(int(task_seed), int(n_test_tasks))
+        parser.error(
+            "the runs meta-test on different test tasks (task_seed, n_test_tasks, env_kwargs that draw the tasks): "
+            f"{sorted(task_sets)}"
+        )
+    task_seed, n_test_tasks, drawing = task_sets.pop()
+    slopes = meta_test_slopes(int(task_seed), int(n_test_tasks), json.loads(drawing))
     summary: dict[str, Any] = {"env_id": ENV_ID, "task_seed": task_seed, "first": args.first, "last": args.last}
     summary["runs"] = {
         str(run_dir): run_summary(task_changes(run_dir, args.first, args.last), slopes, args.movement_cost, args.loss)

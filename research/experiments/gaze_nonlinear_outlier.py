@@ -116,6 +116,11 @@ class StaticHead:
 def load_policy(run_dir: pathlib.Path) -> tuple[Any, dict[str, Any]]:
     """A finished run's model and config: a PEARL variant's, or a task-blind or oracle SAC's."""
     config = load_config(run_dir)
+    if config.get("env_kwargs"):
+        raise SystemExit(
+            f"{run_dir} ran with env_kwargs {config['env_kwargs']}; this script replays every run in the default "
+            f"{ENV_ID}, so it takes runs without env_kwargs only."
+        )
     if config.get("algo") in MULTITASK_SACS:
         return SAC.load(require_file(run_dir / "model.zip", "the run has not finished"), device="cpu"), config
     model, _, config = load_run_model(run_dir)

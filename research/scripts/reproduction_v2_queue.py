@@ -49,7 +49,7 @@ class SideStudy:
     algo: str
     env_id: str
     overrides: tuple[str, ...]
-    results: pathlib.Path
+    results: pathlib.Path  # relative to the repository root, where the generator runs
 
 
 ORACLE_VALUES = SideStudy(
@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     remaining = [cell for cell in planned_cells() if not is_exported(*cell, args.results)]
     lines = [queue_line(*cell, args.code, args.python, args.log_folder) for cell in remaining]
-    # Side runs: seed 0 right after RBF-PEARL's racer seeds (or first, once those are done), seeds 1-2 last.
+    # Side runs: seed 0 right after RBF-PEARL's racer seeds in the plan, seeds 1-2 after the grid.
     after = remaining_index_after_racer(remaining)
     early, late = [], []
     for study in SIDE_STUDIES:
@@ -151,9 +151,12 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def remaining_index_after_racer(remaining: list[tuple[str, str, int]]) -> int:
-    """The position after the last of RBF-PEARL's racer seeds 1-2 among ``remaining`` (0 if none is left)."""
-    racer = [index for index, cell in enumerate(remaining) if cell[:2] == ("rbf_pearl", RACER)]
-    return racer[-1] + 1 if racer else 0
+    """Where the side runs' seed 0 goes among ``remaining`` (cells in planned order): before the first cell
+    that the plan puts after RBF-PEARL's racer seed 2, so that it follows every cell planned up to there."""
+    planned = planned_cells()
+    boundary = planned.index(("rbf_pearl", RACER, 2))
+    later = [index for index, cell in enumerate(remaining) if planned.index(cell) > boundary]
+    return later[0] if later else len(remaining)
 
 
 if __name__ == "__main__":
