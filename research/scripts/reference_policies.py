@@ -26,6 +26,7 @@ import envs
 from benchmarks.env_speed import env_steps_per_second, pysocialforce_steps_per_second
 from envs.racer import RacerEnv
 from sb3_pearl.common.tasks import derive_task_seeds
+from sb3_pearl.pearl.precision import cpu_model_name
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository root: docs/environments.md is written there
 
@@ -233,9 +234,8 @@ def main() -> None:
         speeds += [f"| {label} | {rate:,.0f} |" for label, rate in comparison.items()]
     except ImportError:
         speeds.append("| pysocialforce | not installed |")
-    machine = (
-        f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}, numpy {np.__version__}"
-    )
+    cpu = cpu_model_name() or platform.machine()  # speeds differ several-fold between CPU kinds
+    machine = f"{cpu}, {platform.python_implementation()} {platform.python_version()}, numpy {np.__version__}"
     text = TEMPLATE.format(
         returns="\n".join(rows),
         components="\n".join(components),
