@@ -27,6 +27,7 @@ import dataclasses
 import pathlib
 import shlex
 import sys
+from collections.abc import Sequence
 
 from sb3_pearl_zoo.config import resolve_config
 from sb3_pearl_zoo.hyperparams import parse_overrides
@@ -84,45 +85,62 @@ def planned_cells() -> list[tuple[str, str, int]]:
     return cells
 
 
-def is_exported(algo: str, env_id: str, seed: int, results: pathlib.Path) -> bool:
-    """Whether ``results`` holds a run of exactly this cell's configuration."""
-    is_pearl = algo in PEARL_ALGORITHMS
+def grid_options(algo: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """A grid cell's ``-params`` overrides and ``--eval-also`` estimates (PEARL runs: fp32 and the mean too)."""
+    if algo in PEARL_ALGORITHMS:
+        return tuple(PEARL_OVERRIDES), tuple(PEARL_ALSO)
+    return (), ()
+
+
+def holds_run(
+    results: pathlib.Path, algo: str, env_id: str, seed: int, overrides: Sequence[str], eval_also: Sequence[str]
+) -> bool:
+    """Whether ``results`` holds a run of exactly the configuration these options resolve to."""
     config = resolve_config(
-        algo,
-        env_id,
-        seed=seed,
-        overrides=parse_overrides(PEARL_OVERRIDES) if is_pearl else {},
-        eval_also=PEARL_ALSO if is_pearl else (),
-        device="cpu",
+        algo, env_id, seed=seed, overrides=parse_overrides(overrides), eval_also=eval_also, device="cpu"
     )
     return find_run(results, config) is not None
 
 
-def queue_line(algo: str, env_id: str, seed: int, code: str, python: str, log_folder: str) -> str:
-    """The shell line that runs one cell with ``sweep.py`` from the checkout ``code``."""
+def sweep_line(
+    algo: str,
+    env_id: str,
+    seed: int,
+    code: str,
+    python: str,
+    folder: str,
+    overrides: Sequence[str],
+    eval_also: Sequence[str],
+) -> str:
+    """The shell line that runs one cell with ``sweep.py`` from the checkout ``code`` into ``folder``."""
     command = [python, "sweep.py", "--algos", algo, "--envs", env_id, "--seeds", str(seed)]
-    if algo in PEARL_ALGORITHMS:
-        command += ["--eval-also", *PEARL_ALSO]
-    command += ["--num-cpus", "1", "--continue", "-f", log_folder]
-    if algo in PEARL_ALGORITHMS:
-        command += ["-params", *PEARL_OVERRIDES]
+    if eval_also:
+        command += ["--eval-also", *eval_also]
+    command += ["--num-cpus", "1", "--continue", "-f", folder]
+    if overrides:
+        command += ["-params", *overrides]
     return f"cd {shlex.quote(code)} && {shlex.join(command)}"
+
+
+def is_exported(algo: str, env_id: str, seed: int, results: pathlib.Path) -> bool:
+    """Whether ``results`` holds a run of exactly this grid cell's configuration."""
+    return holds_run(results, algo, env_id, seed, *grid_options(algo))
+
+
+def queue_line(algo: str, env_id: str, seed: int, code: str, python: str, log_folder: str) -> str:
+    """The shell line of one grid cell."""
+    return sweep_line(algo, env_id, seed, code, python, log_folder, *grid_options(algo))
 
 
 def side_line(study: SideStudy, seed: int, code: str, python: str, log_folder: str) -> str:
     """The shell line of one seed of a side study (``log_folder``: the runs folder above the study's own)."""
     folder = str(pathlib.Path(log_folder).parent / study.name)
-    command = [python, "sweep.py", "--algos", study.algo, "--envs", study.env_id, "--seeds", str(seed)]
-    command += ["--num-cpus", "1", "--continue", "-f", folder, "-params", *study.overrides]
-    return f"cd {shlex.quote(code)} && {shlex.join(command)}"
+    return sweep_line(study.algo, study.env_id, seed, code, python, folder, study.overrides, ())
 
 
 def side_is_exported(study: SideStudy, seed: int) -> bool:
     """Whether the study's results folder holds a run of this seed's configuration."""
-    config = resolve_config(
-        study.algo, study.env_id, seed=seed, overrides=parse_overrides(study.overrides), device="cpu"
-    )
-    return find_run(study.results, config) is not None
+    return holds_run(study.results, study.algo, study.env_id, seed, study.overrides, ())
 
 
 def main(argv: list[str] | None = None) -> None:
