@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pathlib
 
 import numpy as np
@@ -150,4 +151,36 @@ def test_a_cell_whose_runs_differ_in_settings_is_refused(results):
     # A seed scored without the mean estimate is another configuration: its cell is not averaged.
     write_run(results, "rbf_pearl", 2, [0.0, 70.0, 80.0])
     with pytest.raises(PlotError, match=r"rbf_pearl/SocialRL-Racer-v0_3 differs from .* in eval\.also"):
+        reproduction_state.state_table(results, last=2)
+
+
+def write_task_inference(run_dir: pathlib.Path, seed: int, test: tuple[float, float], train=(70.0, 60.0), **changes):
+    """A run's task-inference file (the keys the state table reads), with ``changes`` to its header."""
+    header = {"algo": "rbf_pearl", "env_id": ENV_ID, "seed": seed, "posterior": "product", **changes}
+    returns = {"test_own": test[0], "test_other": test[1], "train_own": train[0], "train_other": train[1]}
+    (run_dir / "task_inference_product.json").write_text(json.dumps({**header, **returns}))
+
+
+def test_kept_task_inference_shows_own_z_against_another_tasks_z_over_the_seeds_that_have_it(results):
+    assert "adapted z" not in reproduction_state.state_table(results, last=2)  # no run kept the check yet
+    write_task_inference(results / "rbf_pearl" / f"{SLUG}_1", 0, test=(55.0, 50.0))
+    write_task_inference(results / "rbf_pearl" / f"{SLUG}_2", 1, test=(60.0, 45.0), train=(80.0, 50.0))
+    table = reproduction_state.state_table(results, last=2)
+    # Test tasks: own 57.5 against other 47.5; training tasks: 75 against 55.
+    assert (
+        "- RBF-PEARL, Racer (seeds 0, 1): test tasks 57.5 against 47.5 (+10.0; seeds +5.0, +15.0); "
+        "training tasks 75.0 against 55.0 (+20.0; seeds +10.0, +30.0)."
+    ) in table
+
+
+@pytest.mark.parametrize("changes", [{"posterior": "mean"}, {"env_id": "SocialRL/GazeControl-v0"}])
+def test_a_task_inference_file_of_another_run_or_estimate_is_refused(results, changes):
+    write_task_inference(results / "rbf_pearl" / f"{SLUG}_1", 0, test=(55.0, 50.0), **changes)
+    with pytest.raises(PlotError, match="not this run"):
+        reproduction_state.state_table(results, last=2)
+
+
+def test_a_task_inference_file_of_another_seed_is_refused(results):
+    write_task_inference(results / "rbf_pearl" / f"{SLUG}_1", 1, test=(55.0, 50.0))  # the folder holds seed 0
+    with pytest.raises(PlotError, match="not this run"):
         reproduction_state.state_table(results, last=2)

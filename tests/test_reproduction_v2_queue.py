@@ -10,6 +10,7 @@ from research.scripts.reproduction_v2_queue import (
     NONLINEAR,
     ORACLE_VALUES,
     RACER,
+    queue_line,
     remaining_index_after_racer,
     side_is_exported,
     side_line,
@@ -52,3 +53,13 @@ def test_a_side_line_runs_its_study_into_its_own_folder_beside_the_grids():
         "py", "sweep.py", "--algos", "oracle_sac", "--envs", NONLINEAR, "--seeds", "1", "--num-cpus", "1",
         "--continue", "-f", "/runs/oracle_values", "-params", "env_kwargs.task_encoding:values",
     ]  # fmt: skip
+
+
+def test_a_pearl_cell_keeps_its_task_inference_check_and_a_sac_cell_has_none():
+    pearl = queue_line("rbf_pearl", RACER, 2, code="/code", python="py", log_folder="/runs/reproduction_v2")
+    cd, train, check = pearl.split(" && ")
+    assert cd == "cd /code"
+    assert shlex.split(train)[:8] == ["py", "sweep.py", "--algos", "rbf_pearl", "--envs", RACER, "--seeds", "2"]
+    assert shlex.split(check) == ["py", "-m", "research.scripts.run_task_inference", "/runs/reproduction_v2"]
+    sac = queue_line("blind_sac", RACER, 2, code="/code", python="py", log_folder="/runs/reproduction_v2")
+    assert "run_task_inference" not in sac and sac.count(" && ") == 1

@@ -414,7 +414,7 @@ def test_export_copies_the_small_files_of_finished_runs_once(tmp_path):
     assert train_cli(tmp_path / "runs", "sac200") == 0
     with pytest.raises(KeyboardInterrupt):
         run(tiny_config("rbf_pearl", save_freq=1), tmp_path / "runs", verbose=0, callbacks=[CrashAfterIteration(1)])
-    copied, unfinished = export(tmp_path / "runs", tmp_path / "results")
+    copied, unfinished, _ = export(tmp_path / "runs", tmp_path / "results")
     assert [path.parent.name for path in copied] == ["sac200"] and [path.parent.name for path in unfinished] == [
         "rbf_pearl"
     ]

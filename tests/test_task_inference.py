@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import fcntl
+import json
+
 import numpy as np
 import pytest
-from conftest import train_cli
+from conftest import CrashAfterIteration, tiny_config, train_cli
 
 from research.experiments.task_inference import Z_CHOICES, evaluate_run, nearest_distance_ratio
+from research.scripts import run_task_inference
+from research.scripts.export_runs import export
+from research.scripts.run_task_inference import LOCK_FILE, analyse, pending_runs, result_file
+from sb3_pearl_zoo.experiment import run
 
 
 def test_the_distance_ratio_compares_test_z_with_the_spacing_of_training_z():
@@ -30,3 +37,52 @@ def test_a_run_gets_every_return_on_both_task_sets(tmp_path):
             assert result[f"{task_set}_{choice}"] == pytest.approx(np.mean(per_task))
     assert result == again  # the meta-test's seeds: the same numbers every time
     assert result["test_to_train_z_distance_ratio"] >= 0
+
+
+# -- run_task_inference: the result kept in each finished PEARL run folder ---------------------------------
+def test_finished_pearl_runs_get_their_result_once_and_other_algorithms_none(tmp_path, capsys):
+    assert train_cli(tmp_path, "rbf_pearl") == 0
+    assert train_cli(tmp_path, "sac200") == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    assert pending_runs(tmp_path, "product") == [run_dir]  # the SAC baseline has no z to check
+
+    run_task_inference.main([str(tmp_path), "--n-tasks", "3"])
+
+    kept = json.loads(result_file(run_dir, "product").read_text())
+    assert kept == evaluate_run(run_dir, n_tasks=3, posterior="product")
+    assert "test tasks own z" in capsys.readouterr().out
+    assert pending_runs(tmp_path, "product") == [] and pending_runs(tmp_path, "mean") == [run_dir]
+    assert not list(run_dir.glob(".*partial*"))
+
+
+def test_a_run_another_worker_is_analysing_is_left_to_it(tmp_path):
+    assert train_cli(tmp_path, "rbf_pearl") == 0
+    run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    with open(run_dir / LOCK_FILE, "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        assert analyse(run_dir, "product", n_tasks=2) is False
+    assert not result_file(run_dir, "product").exists()
+    assert analyse(run_dir, "product", n_tasks=2) is True  # released: the next caller does it
+
+
+def test_an_unfinished_run_waits_and_a_missing_folder_is_an_error(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny_config("rbf_pearl", save_freq=1), tmp_path, verbose=0, callbacks=[CrashAfterIteration(1)])
+    assert pending_runs(tmp_path, "product") == []
+    with pytest.raises(SystemExit):
+        run_task_inference.main([str(tmp_path / "nowhere")])
+
+
+def test_export_carries_the_result_also_into_runs_exported_before(tmp_path):
+    assert train_cli(tmp_path / "runs", "rbf_pearl") == 0
+    run_dir = tmp_path / "runs" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    exported = tmp_path / "results" / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
+    assert export(tmp_path / "runs", tmp_path / "results")[0] == [run_dir]
+    assert not result_file(exported, "product").exists()
+
+    run_task_inference.main([str(tmp_path / "runs"), "--n-tasks", "2"])
+    copied, _, analyses = export(tmp_path / "runs", tmp_path / "results")
+
+    assert copied == [] and analyses == [result_file(exported, "product")]
+    assert result_file(exported, "product").read_text() == result_file(run_dir, "product").read_text()
+    assert export(tmp_path / "runs", tmp_path / "results")[2] == []  # nothing new the second time

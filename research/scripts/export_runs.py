@@ -1,10 +1,12 @@
 """Copy the small files of finished run folders into a results folder that is committed.
 
 For every finished run under ``SOURCE`` (``SOURCE/<algo>/<env slug>_<n>/`` with its final file), copy
-``config.yml``, ``evaluations.npz`` and ``progress.csv`` to ``DEST/<algo>/<env slug>_<n>/`` (models,
-replay buffers, checkpoints and TensorBoard events stay behind). ``DEST`` is then a log folder that
-``python -m sb3_pearl_zoo.plots`` reads like the original. A run already in ``DEST`` with the same
-configuration is skipped; unfinished runs are listed and skipped.
+``config.yml``, ``evaluations.npz`` and ``progress.csv`` to ``DEST/<algo>/<env slug>_<n>/``, with the
+analyses kept in the run folder (``task_inference_<posterior>.json`` of
+``research/scripts/run_task_inference.py``); models, replay buffers, checkpoints and TensorBoard events stay
+behind. ``DEST`` is then a log folder that ``python -m sb3_pearl_zoo.plots`` reads like the original. A run
+already in ``DEST`` with the same configuration only receives the analyses it lacks; unfinished runs are
+listed and skipped.
 
     python -m research.scripts.export_runs runs/reproduction research/results/reproduction
 """
@@ -19,11 +21,25 @@ from sb3_pearl_zoo.experiment import CONFIG_FILE, EVALUATIONS_FILE, find_run, is
 from sb3_pearl_zoo.run_logger import PROGRESS_FILE
 
 EXPORTED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, PROGRESS_FILE)
+ANALYSIS_FILES = "task_inference_*.json"  # written into run folders after training, so they may come later
 
 
-def export(source: pathlib.Path, dest: pathlib.Path) -> tuple[list[pathlib.Path], list[pathlib.Path]]:
-    """Copy the finished runs of ``source`` into ``dest``; returns ``(copied, unfinished)`` source folders."""
-    copied, unfinished = [], []
+def copy_missing_analyses(run_dir: pathlib.Path, target: pathlib.Path) -> list[pathlib.Path]:
+    """Copy the analyses of ``run_dir`` that ``target`` does not hold yet; returns the copied files."""
+    copied = []
+    for analysis in sorted(run_dir.glob(ANALYSIS_FILES)):
+        if not (target / analysis.name).exists():
+            shutil.copy2(analysis, target / analysis.name)
+            copied.append(target / analysis.name)
+    return copied
+
+
+def export(
+    source: pathlib.Path, dest: pathlib.Path
+) -> tuple[list[pathlib.Path], list[pathlib.Path], list[pathlib.Path]]:
+    """Copy the finished runs of ``source`` into ``dest``; returns ``(copied, unfinished)`` source folders
+    and the analyses copied into runs exported before."""
+    copied, unfinished, analyses = [], [], []
     for config_file in sorted(source.glob(f"*/*/{CONFIG_FILE}")):
         run_dir = config_file.parent
         config = read_config(run_dir)
@@ -32,6 +48,7 @@ def export(source: pathlib.Path, dest: pathlib.Path) -> tuple[list[pathlib.Path]
             continue
         existing = find_run(dest, config)
         if existing is not None:
+            analyses += copy_missing_analyses(run_dir, existing)
             continue
         target = dest / config.algo / run_dir.name
         while target.exists():  # the same folder name with another configuration: take the next number
@@ -40,8 +57,9 @@ def export(source: pathlib.Path, dest: pathlib.Path) -> tuple[list[pathlib.Path]
         target.mkdir(parents=True)
         for name in EXPORTED_FILES:
             shutil.copy2(run_dir / name, target / name)
+        copy_missing_analyses(run_dir, target)
         copied.append(run_dir)
-    return copied, unfinished
+    return copied, unfinished, analyses
 
 
 def main() -> None:
@@ -49,9 +67,11 @@ def main() -> None:
     parser.add_argument("source", type=pathlib.Path, help="log folder of the runs")
     parser.add_argument("dest", type=pathlib.Path, help="results folder to copy into")
     args = parser.parse_args()
-    copied, unfinished = export(args.source, args.dest)
+    copied, unfinished, analyses = export(args.source, args.dest)
     for run_dir in copied:
         print(f"copied {run_dir}")
+    for analysis in analyses:
+        print(f"added {analysis}")
     for run_dir in unfinished:
         print(f"unfinished, skipped: {run_dir}")
 

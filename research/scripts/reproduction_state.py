@@ -13,7 +13,10 @@ the run also scored it) and the CPU it ran on (X an Intel Xeon, E an AMD EPYC, ?
 on one and resumed on the other; runs made before every run recorded its CPU take the one noted in the
 results folder's ``cpus.yml``); then mean ± std over the seeds of that score and of the final evaluation's,
 and each seed's CPU minutes. Under the table, per env, the share of the task-blind-to-oracle gap that each
-meta-RL method closes, from the seed means of the same score. ``--write`` replaces the lines between
+meta-RL method closes, from the seed means of the same score; and, for the PEARL runs that kept one
+(``research/scripts/run_task_inference.py``), the final model's return on the first 20 test and training
+tasks with its own adapted z against another task's (issue 19 asks the test tasks' own z to be clearly
+above). ``--write`` replaces the lines between
 ``<!-- state-table:start -->`` and ``<!-- state-table:end -->`` of a Markdown file; the prose around
 them stays the author's.
 """
@@ -21,6 +24,7 @@ them stays the author's.
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -56,6 +60,8 @@ NOTED_CPUS_FILE = "cpus.yml"
 CPU_LETTERS = {"EPYC": "E", "Xeon": "X"}
 REFERENCE_ALGOS = ("blind_sac", "oracle_sac")
 SEEDS = (0, 1, 2)
+# Kept in a PEARL run folder by research/scripts/run_task_inference.py, for the run's own z estimate.
+TASK_INFERENCE_FILE = "task_inference_{posterior}.json"
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,8 @@ class SeedResult:
     cpu: str
     cpu_minutes: float
     wall_clock: bool = False  # whether part of the run logged only wall-clock time, not CPU time
+    # ``{"train": (own z, other task's z), "test": (...)}`` of the run's task-inference file, if it has one
+    inference: dict[str, tuple[float, float]] | None = None
 
 
 def noted_cpus(results: pathlib.Path) -> dict[str, str]:
@@ -107,6 +115,21 @@ def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str:
     return "+".join(cpu_letter(name) for name in names)
 
 
+def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float, float]] | None:
+    """The own-z and other-task-z returns on training and test tasks of the run's task-inference file for
+    its own z estimate, or None without one; a file for another run or estimate is an error."""
+    posterior = (config.get("eval") or {}).get("posterior")
+    path = run_dir / TASK_INFERENCE_FILE.format(posterior=posterior)
+    if not path.is_file():
+        return None
+    result = json.loads(path.read_text())
+    expected = {"algo": config.get("algo"), "env_id": config.get("env_id"), "seed": config.get("seed")}
+    found = {key: result.get(key) for key in expected}
+    if found != expected or result.get("posterior") != posterior:
+        raise PlotError(f"{path} describes {found} with z estimate {result.get('posterior')!r}, not this run.")
+    return {name: (result[f"{name}_own"], result[f"{name}_other"]) for name in ("train", "test")}
+
+
 def seed_result(
     run_dir: pathlib.Path,
     algo: str,
@@ -138,6 +161,7 @@ def seed_result(
         cpu=run_cpu(run_dir, config, noted or {}),
         cpu_minutes=compute.seconds / 60,
         wall_clock=not compute.is_cpu,
+        inference=task_inference(run_dir, config) if algo in PEARL_ALGOS else None,
     )
 
 
@@ -221,6 +245,26 @@ def gap_line(env_id: str, algos: dict[str, dict[int, SeedResult]], decimals: int
     return line + ("; " + ", ".join(parts) if parts else "") + "."
 
 
+def inference_line(algo: str, env_id: str, seeds: dict[int, SeedResult], decimals: int) -> str | None:
+    """Own z against another task's on the test and training tasks, over the seeds that kept the check."""
+    kept = {seed: result.inference for seed, result in sorted(seeds.items()) if result.inference is not None}
+    if not kept:
+        return None
+    parts = []
+    for name, label in (("test", "test tasks"), ("train", "training tasks")):
+        own, other = (float(np.mean([inference[name][i] for inference in kept.values()])) for i in (0, 1))
+        per_seed = ", ".join(f"{inference[name][0] - inference[name][1]:+.{decimals}f}" for inference in kept.values())
+        parts.append(
+            f"{label} {own:.{decimals}f} against {other:.{decimals}f} ({own - other:+.{decimals}f}; seeds {per_seed})"
+        )
+    seed_list = ", ".join(map(str, kept))
+    return (
+        f"- {algo_name(algo)}, {env_name(env_id)} (seed{'s' if len(kept) > 1 else ''} {seed_list}): "
+        + "; ".join(parts)
+        + "."
+    )
+
+
 def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
     """The Markdown state table of ``results``, with the gap shares under it and the count of cells done."""
     cells = collect(results, last)
@@ -228,10 +272,13 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
         f"| run | seed 0 | seed 1 | seed 2 | last {last}, mean ± std | final, mean ± std | CPU min |\n"
         "|---|---|---|---|---|---|---|"
     )
-    rows, gaps = [], []
+    rows, gaps, inferences = [], [], []
     for env_id in sort_envs(list(cells)):
         for algo in sort_algos(list(cells[env_id])):
             rows.append(table_row(algo, env_id, cells[env_id][algo], decimals))
+            inference = inference_line(algo, env_id, cells[env_id][algo], decimals)
+            if inference:
+                inferences.append(inference)
         gap = gap_line(env_id, cells[env_id], decimals)
         if gap:
             gaps.append(gap)
@@ -242,6 +289,16 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
         "",
         f"Share of the gap from the task-blind to the oracle SAC closed (last {last}, seed means):",
         *gaps,
+    ]
+    if inferences:
+        footer += [
+            "",
+            "The final model's return with its own adapted z against the next task's z, on the first 20 test "
+            "and training tasks (`task_inference_<z estimate>.json` in the run folders; mean over the seeds "
+            "that kept it):",
+            *inferences,
+        ]
+    footer += [
         "",
         f"{done} of the {len(planned)} planned cells are exported (SAC-200's {carried} runs are carried over and "
         "not counted).",

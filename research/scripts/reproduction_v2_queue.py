@@ -11,8 +11,10 @@ The order: RBF-PEARL with the task-blind and oracle SACs on linear gaze and the 
 and non-linear gaze, then RBF-PEARL's racer seeds 1-2 (the racer and linear gaze decide issue 19, so its racer
 cell is completed before the other variants start), then PEARL, Vanilla PEARL and RBF-PEARL-fp on all four
 families, then MAML-PPO and RL2. PEARL runs force
-fp32 and also score the paper's mean estimate (``--eval-also mean``); SAC-200 is carried over from the first
-grid (its configuration did not change).
+fp32 and also score the paper's mean estimate (``--eval-also mean``), and their line ends with
+``research/scripts/run_task_inference.py`` on the log folder (the final model's own-z / other-task-z check,
+kept in the run folder and exported with it); SAC-200 is carried over from the first grid (its configuration
+did not change).
 
 Beside the grid the queue carries the side runs of ``SIDE_STUDIES`` (their own run and results folders, left
 out once exported the same way): an oracle SAC on non-linear gaze told each task as its reward on a grid of
@@ -128,8 +130,12 @@ def is_exported(algo: str, env_id: str, seed: int, results: pathlib.Path) -> boo
 
 
 def queue_line(algo: str, env_id: str, seed: int, code: str, python: str, log_folder: str) -> str:
-    """The shell line of one grid cell."""
-    return sweep_line(algo, env_id, seed, code, python, log_folder, *grid_options(algo))
+    """The shell line of one grid cell; a PEARL cell then runs ``run_task_inference`` on the log folder, so
+    that the own-z / other-task-z check is kept while the run's model is there (models are not exported)."""
+    line = sweep_line(algo, env_id, seed, code, python, log_folder, *grid_options(algo))
+    if algo in PEARL_ALGORITHMS:
+        line += f" && {shlex.join([python, '-m', 'research.scripts.run_task_inference', log_folder])}"
+    return line
 
 
 def side_line(study: SideStudy, seed: int, code: str, python: str, log_folder: str) -> str:
