@@ -5,11 +5,14 @@ from __future__ import annotations
 import fcntl
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import CrashAfterIteration, tiny_config, train_cli
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-from research.experiments.task_inference import Z_CHOICES, evaluate_run, nearest_distance_ratio
+from research.experiments.task_inference import Z_CHOICES, evaluate_run, nearest_distance_ratio, still_return
 from research.scripts import run_task_inference
 from research.scripts.export_runs import export
 from research.scripts.run_task_inference import LOCK_FILE, analyse, pending_runs, result_file
@@ -23,6 +26,14 @@ def test_the_distance_ratio_compares_test_z_with_the_spacing_of_training_z():
     assert nearest_distance_ratio(train_z, np.array([[20.0], [30.0]])) == pytest.approx(16.0)  # 11 and 21 away
 
 
+def test_the_still_return_is_the_zero_action_episode_from_the_seeded_start():
+    env = gym.make("SocialRL/PointRobot-v0")  # 20 steps; standing still, the distance never changes
+    env.unwrapped.set_task(np.array([0.5, -0.5]))
+    start, _ = env.reset(seed=7)
+    expected = -20 * np.hypot(*(start.astype(np.float64) - [0.5, -0.5]))
+    assert still_return(DummyVecEnv([lambda: Monitor(env)]), seed=7) == pytest.approx(expected, rel=1e-5)
+
+
 def test_a_run_gets_every_return_on_both_task_sets(tmp_path):
     assert train_cli(tmp_path, "rbf_pearl") == 0
     run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
@@ -31,7 +42,7 @@ def test_a_run_gets_every_return_on_both_task_sets(tmp_path):
     again = evaluate_run(run_dir, n_tasks=3, posterior="product")
 
     for task_set, n_tasks in (("train", 3), ("test", 2)):  # the tiny run has 4 training and 2 test tasks
-        for choice in Z_CHOICES:
+        for choice in (*Z_CHOICES, "still"):
             per_task = result[f"{task_set}_{choice}_per_task"]
             assert len(per_task) == n_tasks and np.isfinite(per_task).all()
             assert result[f"{task_set}_{choice}"] == pytest.approx(np.mean(per_task))

@@ -6,7 +6,11 @@ is run three times from the same start state, with
 
 - ``own``: the task's own adapted z (the meta-test return),
 - ``other``: the adapted z of the next task in the same list (a z the encoder produces, wrong task),
-- ``prior_mean``: z = 0, the prior's mean (no adaptation).
+- ``prior_mean``: z = 0, the prior's mean (no adaptation);
+
+and once with the zero action throughout (``still``: the static head on gaze, standing still on social
+navigation), a policy-free yardstick of how hard each task set is, so that a gap between training and test
+tasks can be told from a difference in the two sets' make-up.
 
 ``own`` above ``other`` on the training tasks means the policy acts on z and the encoder tells the
 training tasks apart; the same gap on the test tasks means that inference generalises. The script also
@@ -43,19 +47,32 @@ def episode_return(model: PEARL, vec_env: DummyVecEnv, z: np.ndarray, seed: int)
     return float(returns[0])
 
 
+def still_return(vec_env: DummyVecEnv, seed: int) -> float:
+    """Return of one episode of the zero action from the start state of ``seed``."""
+    vec_env.seed(seed)
+    vec_env.reset()
+    action = np.zeros((1, *vec_env.action_space.shape), dtype=vec_env.action_space.dtype)
+    while True:
+        _, _, dones, infos = vec_env.step(action)
+        if dones[0]:
+            return float(infos[0]["episode"]["r"])
+
+
 def task_set_returns(model: PEARL, vec_env: DummyVecEnv, tasks: list, n_explore_steps: int, posterior: str) -> dict:
-    """Adapted z of each task and its episode return with its own z, the next task's z and z = 0."""
+    """Adapted z of each task and its episode return with its own z, the next task's z and z = 0, and the
+    zero action's return from the same start state."""
     zs = []
     for index, task in enumerate(tasks):
         vec_env.env_method("set_task", task)
         zs.append(model.adapt(vec_env, n_steps=n_explore_steps, posterior=posterior, seed=EVAL_SEED + index))
-    returns: dict[str, list[float]] = {choice: [] for choice in Z_CHOICES}
+    returns: dict[str, list[float]] = {choice: [] for choice in (*Z_CHOICES, "still")}
     for index, task in enumerate(tasks):
         vec_env.env_method("set_task", task)
         seed = EVAL_SEED + index
         returns["own"].append(episode_return(model, vec_env, zs[index], seed))
         returns["other"].append(episode_return(model, vec_env, zs[(index + 1) % len(tasks)], seed))
         returns["prior_mean"].append(episode_return(model, vec_env, np.zeros_like(zs[index]), seed))
+        returns["still"].append(still_return(vec_env, seed))
     return {"z": np.stack(zs), "returns": {choice: np.asarray(values) for choice, values in returns.items()}}
 
 
@@ -76,7 +93,7 @@ def evaluate_run(run_dir: pathlib.Path, n_tasks: int, posterior: str, trusted: b
     test = task_set_returns(model, vec_env, list(model.test_tasks[:n_tasks]), config.n_explore_steps, posterior)
     result: dict[str, Any] = run_header(config, posterior)
     for name, task_set in (("train", train), ("test", test)):
-        for choice in Z_CHOICES:
+        for choice in (*Z_CHOICES, "still"):
             values = task_set["returns"][choice]
             result[f"{name}_{choice}"] = float(values.mean())
             result[f"{name}_{choice}_per_task"] = values.tolist()
