@@ -154,22 +154,27 @@ def test_a_cell_whose_runs_differ_in_settings_is_refused(results):
         reproduction_state.state_table(results, last=2)
 
 
-def write_task_inference(run_dir: pathlib.Path, seed: int, test: tuple[float, float], train=(70.0, 60.0), **changes):
-    """A run's task-inference file (the keys the state table reads), with ``changes`` to its header."""
+def write_task_inference(
+    run_dir: pathlib.Path, seed: int, test: tuple[float, float], train=(70.0, 60.0), still=None, **changes
+):
+    """A run's task-inference file (the keys the state table reads; ``still``: the zero action's test and
+    training returns, which older files lack), with ``changes`` to its header."""
     header = {"algo": "rbf_pearl", "env_id": ENV_ID, "seed": seed, "posterior": "product", **changes}
     returns = {"test_own": test[0], "test_other": test[1], "train_own": train[0], "train_other": train[1]}
+    if still is not None:
+        returns.update(test_still=still[0], train_still=still[1])
     (run_dir / "task_inference_product.json").write_text(json.dumps({**header, **returns}))
 
 
 def test_kept_task_inference_shows_own_z_against_another_tasks_z_over_the_seeds_that_have_it(results):
     assert "adapted z" not in reproduction_state.state_table(results, last=2)  # no run kept the check yet
     write_task_inference(results / "rbf_pearl" / f"{SLUG}_1", 0, test=(55.0, 50.0))
-    write_task_inference(results / "rbf_pearl" / f"{SLUG}_2", 1, test=(60.0, 45.0), train=(80.0, 50.0))
+    write_task_inference(results / "rbf_pearl" / f"{SLUG}_2", 1, test=(60.0, 45.0), train=(80.0, 50.0), still=(48, 58))
     table = reproduction_state.state_table(results, last=2)
-    # Test tasks: own 57.5 against other 47.5; training tasks: 75 against 55.
+    # Test tasks: own 57.5 against other 47.5; training tasks: 75 against 55; the zero action from seed 1 alone.
     assert (
         "- RBF-PEARL, Racer (seeds 0, 1): test tasks 57.5 against 47.5 (+10.0; seeds +5.0, +15.0); "
-        "training tasks 75.0 against 55.0 (+20.0; seeds +10.0, +30.0)."
+        "training tasks 75.0 against 55.0 (+20.0; seeds +10.0, +30.0); the zero action 48.0 and 58.0."
     ) in table
 
 

@@ -75,7 +75,8 @@ class SeedResult:
     cpu: str
     cpu_minutes: float
     wall_clock: bool = False  # whether part of the run logged only wall-clock time, not CPU time
-    # ``{"train": (own z, other task's z), "test": (...)}`` of the run's task-inference file, if it has one
+    # ``{"train": (own z, other task's z), "test": (...)}`` of the run's task-inference file, if it has one,
+    # with ``"still": (test, train)``, the zero action's returns, when the file records them
     inference: dict[str, tuple[float, float]] | None = None
 
 
@@ -127,7 +128,10 @@ def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float
     found = {key: result.get(key) for key in expected}
     if found != expected or result.get("posterior") != posterior:
         raise PlotError(f"{path} describes {found} with z estimate {result.get('posterior')!r}, not this run.")
-    return {name: (result[f"{name}_own"], result[f"{name}_other"]) for name in ("train", "test")}
+    inference = {name: (result[f"{name}_own"], result[f"{name}_other"]) for name in ("train", "test")}
+    if "test_still" in result:
+        inference["still"] = (result["test_still"], result["train_still"])
+    return inference
 
 
 def seed_result(
@@ -257,6 +261,10 @@ def inference_line(algo: str, env_id: str, seeds: dict[int, SeedResult], decimal
         parts.append(
             f"{label} {own:.{decimals}f} against {other:.{decimals}f} ({own - other:+.{decimals}f}; seeds {per_seed})"
         )
+    stills = [inference["still"] for inference in kept.values() if "still" in inference]
+    if stills:  # the same tasks and start states in every seed, so one pair of numbers
+        test, train = (float(np.mean([still[i] for still in stills])) for i in (0, 1))
+        parts.append(f"the zero action {test:.{decimals}f} and {train:.{decimals}f}")
     seed_list = ", ".join(map(str, kept))
     return (
         f"- {algo_name(algo)}, {env_name(env_id)} (seed{'s' if len(kept) > 1 else ''} {seed_list}): "
@@ -295,7 +303,7 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
             "",
             "The final model's return with its own adapted z against the next task's z, on the first 20 test "
             "and training tasks (`task_inference_<z estimate>.json` in the run folders; mean over the seeds "
-            "that kept it):",
+            "that kept it), and the zero action's return from the same start states (test, training):",
             *inferences,
         ]
     footer += [
