@@ -161,6 +161,9 @@ def write_task_inference(
     training returns, which older files lack), with ``changes`` to its header."""
     header = {"algo": "rbf_pearl", "env_id": ENV_ID, "seed": seed, "posterior": "product", **changes}
     returns = {"test_own": test[0], "test_other": test[1], "train_own": train[0], "train_other": train[1]}
+    # Per task: the mean again, +-5 around it on own z (two tasks), so each difference has standard error 5.
+    for name, (own, other) in (("test", test), ("train", train)):
+        returns.update({f"{name}_own_per_task": [own - 5, own + 5], f"{name}_other_per_task": [other, other]})
     if still is not None:
         returns.update(test_still=still[0], train_still=still[1])
     (run_dir / "task_inference_product.json").write_text(json.dumps({**header, **returns}))
@@ -173,8 +176,8 @@ def test_kept_task_inference_shows_own_z_against_another_tasks_z_over_the_seeds_
     table = reproduction_state.state_table(results, last=2)
     # Test tasks: own 57.5 against other 47.5; training tasks: 75 against 55; the zero action from seed 1 alone.
     assert (
-        "- RBF-PEARL, Racer (seeds 0, 1): test tasks 57.5 against 47.5 (+10.0; seeds +5.0, +15.0); "
-        "training tasks 75.0 against 55.0 (+20.0; seeds +10.0, +30.0); the zero action 48.0 and 58.0."
+        "- RBF-PEARL, Racer (seeds 0, 1): test tasks 57.5 against 47.5 (+10.0; seeds +5.0 ± 5.0, +15.0 ± 5.0); "
+        "training tasks 75.0 against 55.0 (+20.0; seeds +10.0 ± 5.0, +30.0 ± 5.0); the zero action 48.0 and 58.0."
     ) in table
 
 

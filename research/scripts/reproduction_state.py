@@ -75,9 +75,10 @@ class SeedResult:
     cpu: str
     cpu_minutes: float
     wall_clock: bool = False  # whether part of the run logged only wall-clock time, not CPU time
-    # ``{"train": (own z, other task's z), "test": (...)}`` of the run's task-inference file, if it has one,
-    # with ``"still": (test, train)``, the zero action's returns, when the file records them
-    inference: dict[str, tuple[float, float]] | None = None
+    # ``{"train": (own z, other task's z, standard error of their difference over tasks), "test": (...)}``
+    # of the run's task-inference file, if it has one, with ``"still": (test, train)``, the zero action's
+    # returns, when the file records them
+    inference: dict[str, tuple[float, ...]] | None = None
 
 
 def noted_cpus(results: pathlib.Path) -> dict[str, str]:
@@ -116,9 +117,10 @@ def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str:
     return "+".join(cpu_letter(name) for name in names)
 
 
-def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float, float]] | None:
+def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float, ...]] | None:
     """The own-z and other-task-z returns on training and test tasks of the run's task-inference file for
-    its own z estimate, or None without one; a file for another run or estimate is an error."""
+    its own z estimate, with the standard error of their per-task difference, or None without a file; a
+    file for another run or estimate is an error."""
     posterior = (config.get("eval") or {}).get("posterior")
     path = run_dir / TASK_INFERENCE_FILE.format(posterior=posterior)
     if not path.is_file():
@@ -128,7 +130,11 @@ def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float
     found = {key: result.get(key) for key in expected}
     if found != expected or result.get("posterior") != posterior:
         raise PlotError(f"{path} describes {found} with z estimate {result.get('posterior')!r}, not this run.")
-    inference = {name: (result[f"{name}_own"], result[f"{name}_other"]) for name in ("train", "test")}
+    inference: dict[str, tuple[float, ...]] = {}
+    for name in ("train", "test"):
+        differences = np.subtract(result[f"{name}_own_per_task"], result[f"{name}_other_per_task"])
+        standard_error = float(np.std(differences, ddof=1) / np.sqrt(len(differences)))
+        inference[name] = (result[f"{name}_own"], result[f"{name}_other"], standard_error)
     if "test_still" in result:
         inference["still"] = (result["test_still"], result["train_still"])
     return inference
@@ -250,14 +256,18 @@ def gap_line(env_id: str, algos: dict[str, dict[int, SeedResult]], decimals: int
 
 
 def inference_line(algo: str, env_id: str, seeds: dict[int, SeedResult], decimals: int) -> str | None:
-    """Own z against another task's on the test and training tasks, over the seeds that kept the check."""
+    """Own z against another task's on the test and training tasks, over the seeds that kept the check (per
+    seed the difference ± its standard error over the tasks)."""
     kept = {seed: result.inference for seed, result in sorted(seeds.items()) if result.inference is not None}
     if not kept:
         return None
     parts = []
     for name, label in (("test", "test tasks"), ("train", "training tasks")):
         own, other = (float(np.mean([inference[name][i] for inference in kept.values()])) for i in (0, 1))
-        per_seed = ", ".join(f"{inference[name][0] - inference[name][1]:+.{decimals}f}" for inference in kept.values())
+        per_seed = ", ".join(
+            f"{own_z - other_z:+.{decimals}f} ± {error:.{decimals}f}"
+            for own_z, other_z, error in (inference[name] for inference in kept.values())
+        )
         parts.append(
             f"{label} {own:.{decimals}f} against {other:.{decimals}f} ({own - other:+.{decimals}f}; seeds {per_seed})"
         )
@@ -303,7 +313,8 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
             "",
             "The final model's return with its own adapted z against the next task's z, on the first 20 test "
             "and training tasks (`task_inference_<z estimate>.json` in the run folders; mean over the seeds "
-            "that kept it), and the zero action's return from the same start states (test, training):",
+            "that kept it; per seed the difference ± its standard error over the tasks), and the zero action's "
+            "return from the same start states (test, training):",
             *inferences,
         ]
     footer += [
