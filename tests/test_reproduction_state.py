@@ -176,8 +176,9 @@ def test_kept_task_inference_shows_own_z_against_another_tasks_z_over_the_seeds_
     table = reproduction_state.state_table(results, last=2)
     # Test tasks: own 57.5 against other 47.5; training tasks: 75 against 55; the zero action from seed 1 alone.
     assert (
-        "- RBF-PEARL, Racer (seeds 0, 1): test tasks 57.5 against 47.5 (+10.0; seeds +5.0 ± 5.0, +15.0 ± 5.0); "
-        "training tasks 75.0 against 55.0 (+20.0; seeds +10.0 ± 5.0, +30.0 ± 5.0); the zero action 48.0 and 58.0."
+        "- RBF-PEARL, Racer (seeds 0, 1; 2 test and 2 training tasks): test tasks 57.5 against 47.5 (+10.0; "
+        "seeds +5.0 ± 5.0, +15.0 ± 5.0); training tasks 75.0 against 55.0 (+20.0; seeds +10.0 ± 5.0, +30.0 ± 5.0); "
+        "the zero action 48.0 and 58.0."
     ) in table
 
 

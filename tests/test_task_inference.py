@@ -55,15 +55,37 @@ def test_finished_pearl_runs_get_their_result_once_and_other_algorithms_none(tmp
     assert train_cli(tmp_path, "rbf_pearl") == 0
     assert train_cli(tmp_path, "sac200") == 0
     run_dir = tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1"
-    assert pending_runs(tmp_path, "product") == [run_dir]  # the SAC baseline has no z to check
+    assert pending_runs(tmp_path) == [(run_dir, "product")]  # the run's own estimate; the SAC has no z to check
 
-    run_task_inference.main([str(tmp_path), "--n-tasks", "3"])
+    assert run_task_inference.main([str(tmp_path), "--n-tasks", "3"]) == 0
 
     kept = json.loads(result_file(run_dir, "product").read_text())
     assert kept == evaluate_run(run_dir, n_tasks=3, posterior="product")
     assert "test tasks own z" in capsys.readouterr().out
-    assert pending_runs(tmp_path, "product") == [] and pending_runs(tmp_path, "mean") == [run_dir]
+    assert pending_runs(tmp_path) == [] and pending_runs(tmp_path, "mean") == [(run_dir, "mean")]
     assert not list(run_dir.glob(".*partial*"))
+
+
+def test_a_run_meta_tested_with_another_estimate_is_checked_with_that_one(tmp_path):
+    assert train_cli(tmp_path, "rbf_pearl", "--eval-posterior", "mean") == 0
+    assert pending_runs(tmp_path) == [(tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1", "mean")]
+
+
+def test_a_run_that_cannot_be_analysed_is_reported_and_the_others_still_are(tmp_path, capsys, monkeypatch):
+    assert train_cli(tmp_path, "rbf_pearl") == 0
+    assert train_cli(tmp_path, "rbf_pearl", "--seed", "1") == 0
+    broken, good = (tmp_path / "rbf_pearl" / f"SocialRL-PointRobot-v0_{number}" for number in (1, 2))
+
+    def evaluate_unless_broken(run_dir, n_tasks, posterior):
+        if run_dir == broken:  # the first in order, as a model that no longer loads would be
+            raise ValueError("the model does not load")
+        return evaluate_run(run_dir, n_tasks, posterior)
+
+    monkeypatch.setattr(run_task_inference, "evaluate_run", evaluate_unless_broken)
+    assert run_task_inference.main([str(tmp_path), "--n-tasks", "2"]) == 1
+
+    assert not result_file(broken, "product").exists() and result_file(good, "product").exists()
+    assert f"{broken}: not analysed: ValueError: the model does not load" in capsys.readouterr().err
 
 
 def test_a_run_another_worker_is_analysing_is_left_to_it(tmp_path):
@@ -74,6 +96,9 @@ def test_a_run_another_worker_is_analysing_is_left_to_it(tmp_path):
         assert analyse(run_dir, "product", n_tasks=2) is False
     assert not result_file(run_dir, "product").exists()
     assert analyse(run_dir, "product", n_tasks=2) is True  # released: the next caller does it
+    written = result_file(run_dir, "product").read_text()
+    assert analyse(run_dir, "product", n_tasks=3) is False  # another worker wrote it meanwhile: left as it is
+    assert result_file(run_dir, "product").read_text() == written
 
 
 def test_an_unfinished_run_waits_and_a_missing_folder_is_an_error(tmp_path):
@@ -95,5 +120,6 @@ def test_export_carries_the_result_also_into_runs_exported_before(tmp_path):
     copied, _, analyses = export(tmp_path / "runs", tmp_path / "results")
 
     assert copied == [] and analyses == [result_file(exported, "product")]
+    assert (run_dir / LOCK_FILE).exists() and not (exported / LOCK_FILE).exists()
     assert result_file(exported, "product").read_text() == result_file(run_dir, "product").read_text()
     assert export(tmp_path / "runs", tmp_path / "results")[2] == []  # nothing new the second time

@@ -86,7 +86,8 @@ def nearest_distance_ratio(train_z: np.ndarray, test_z: np.ndarray) -> float:
 
 
 def evaluate_run(run_dir: pathlib.Path, n_tasks: int, posterior: str, trusted: bool = False) -> dict[str, Any]:
-    """The three returns on training and test tasks, and the z distance ratio, for one run folder."""
+    """The returns with the three z choices and with the zero action on training and test tasks, and the z
+    distance ratio, for one run folder."""
     config, _, model = load_final_model(run_dir, trusted)
     vec_env = DummyVecEnv([lambda: Monitor(config.make_env())])
     train = task_set_returns(model, vec_env, list(model.train_tasks[:n_tasks]), config.n_explore_steps, posterior)

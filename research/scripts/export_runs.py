@@ -17,11 +17,12 @@ import argparse
 import pathlib
 import shutil
 
+from research.scripts.run_task_inference import RESULT_FILES
 from sb3_pearl_zoo.experiment import CONFIG_FILE, EVALUATIONS_FILE, find_run, is_finished, read_config
 from sb3_pearl_zoo.run_logger import PROGRESS_FILE
 
 EXPORTED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, PROGRESS_FILE)
-ANALYSIS_FILES = "task_inference_*.json"  # written into run folders after training, so they may come later
+ANALYSIS_FILES = RESULT_FILES  # written into run folders after training, so they may come later
 
 
 def copy_missing_analyses(run_dir: pathlib.Path, target: pathlib.Path) -> list[pathlib.Path]:

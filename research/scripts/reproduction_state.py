@@ -14,7 +14,7 @@ on one and resumed on the other; runs made before every run recorded its CPU tak
 results folder's ``cpus.yml``); then mean ± std over the seeds of that score and of the final evaluation's,
 and each seed's CPU minutes. Under the table, per env, the share of the task-blind-to-oracle gap that each
 meta-RL method closes, from the seed means of the same score; and, for the PEARL runs that kept one
-(``research/scripts/run_task_inference.py``), the final model's return on the first 20 test and training
+(``research/scripts/run_task_inference.py``), the final model's return on the first test and training
 tasks with its own adapted z against another task's (issue 19 asks the test tasks' own z to be clearly
 above). ``--write`` replaces the lines between
 ``<!-- state-table:start -->`` and ``<!-- state-table:end -->`` of a Markdown file; the prose around
@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from research.scripts.reproduction_v2_queue import RESULTS, planned_cells
+from research.scripts.run_task_inference import result_file
 from sb3_pearl_zoo.plots.compute import run_compute
 from sb3_pearl_zoo.plots.runs import (
     LEVEL_ALGOS,
@@ -60,8 +61,6 @@ NOTED_CPUS_FILE = "cpus.yml"
 CPU_LETTERS = {"EPYC": "E", "Xeon": "X"}
 REFERENCE_ALGOS = ("blind_sac", "oracle_sac")
 SEEDS = (0, 1, 2)
-# Kept in a PEARL run folder by research/scripts/run_task_inference.py, for the run's own z estimate.
-TASK_INFERENCE_FILE = "task_inference_{posterior}.json"
 
 
 @dataclass(frozen=True)
@@ -75,10 +74,28 @@ class SeedResult:
     cpu: str
     cpu_minutes: float
     wall_clock: bool = False  # whether part of the run logged only wall-clock time, not CPU time
-    # ``{"train": (own z, other task's z, standard error of their difference over tasks), "test": (...)}``
-    # of the run's task-inference file, if it has one, with ``"still": (test, train)``, the zero action's
-    # returns, when the file records them
-    inference: dict[str, tuple[float, ...]] | None = None
+    inference: TaskInference | None = None  # the run's task-inference file, if it has one
+
+
+@dataclass(frozen=True)
+class SetInference:
+    """One task set of a task-inference file: mean returns with the run's own z and with the next task's,
+    the standard error of their per-task difference, the number of tasks, and the zero action's mean
+    return (None in files written before it was recorded)."""
+
+    own: float
+    other: float
+    standard_error: float
+    n_tasks: int
+    still: float | None
+
+
+@dataclass(frozen=True)
+class TaskInference:
+    """A run's task-inference result on its test and training tasks."""
+
+    test: SetInference
+    train: SetInference
 
 
 def noted_cpus(results: pathlib.Path) -> dict[str, str]:
@@ -117,12 +134,12 @@ def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str:
     return "+".join(cpu_letter(name) for name in names)
 
 
-def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float, ...]] | None:
+def task_inference(run_dir: pathlib.Path, config: dict) -> TaskInference | None:
     """The own-z and other-task-z returns on training and test tasks of the run's task-inference file for
     its own z estimate, with the standard error of their per-task difference, or None without a file; a
     file for another run or estimate is an error."""
     posterior = (config.get("eval") or {}).get("posterior")
-    path = run_dir / TASK_INFERENCE_FILE.format(posterior=posterior)
+    path = result_file(run_dir, posterior)
     if not path.is_file():
         return None
     result = json.loads(path.read_text())
@@ -130,14 +147,17 @@ def task_inference(run_dir: pathlib.Path, config: dict) -> dict[str, tuple[float
     found = {key: result.get(key) for key in expected}
     if found != expected or result.get("posterior") != posterior:
         raise PlotError(f"{path} describes {found} with z estimate {result.get('posterior')!r}, not this run.")
-    inference: dict[str, tuple[float, ...]] = {}
-    for name in ("train", "test"):
+    sets = {}
+    for name in ("test", "train"):
         differences = np.subtract(result[f"{name}_own_per_task"], result[f"{name}_other_per_task"])
-        standard_error = float(np.std(differences, ddof=1) / np.sqrt(len(differences)))
-        inference[name] = (result[f"{name}_own"], result[f"{name}_other"], standard_error)
-    if "test_still" in result:
-        inference["still"] = (result["test_still"], result["train_still"])
-    return inference
+        sets[name] = SetInference(
+            own=result[f"{name}_own"],
+            other=result[f"{name}_other"],
+            standard_error=float(np.std(differences, ddof=1) / np.sqrt(len(differences))),
+            n_tasks=len(differences),
+            still=result.get(f"{name}_still"),
+        )
+    return TaskInference(**sets)
 
 
 def seed_result(
@@ -261,25 +281,25 @@ def inference_line(algo: str, env_id: str, seeds: dict[int, SeedResult], decimal
     kept = {seed: result.inference for seed, result in sorted(seeds.items()) if result.inference is not None}
     if not kept:
         return None
-    parts = []
-    for name, label in (("test", "test tasks"), ("train", "training tasks")):
-        own, other = (float(np.mean([inference[name][i] for inference in kept.values()])) for i in (0, 1))
-        per_seed = ", ".join(
-            f"{own_z - other_z:+.{decimals}f} ± {error:.{decimals}f}"
-            for own_z, other_z, error in (inference[name] for inference in kept.values())
-        )
+    parts, stills = [], []
+    for label, task_sets in (
+        ("test tasks", [inference.test for inference in kept.values()]),
+        ("training tasks", [inference.train for inference in kept.values()]),
+    ):
+        own, other = float(np.mean([s.own for s in task_sets])), float(np.mean([s.other for s in task_sets]))
+        per_seed = ", ".join(f"{s.own - s.other:+.{decimals}f} ± {s.standard_error:.{decimals}f}" for s in task_sets)
         parts.append(
             f"{label} {own:.{decimals}f} against {other:.{decimals}f} ({own - other:+.{decimals}f}; seeds {per_seed})"
         )
-    stills = [inference["still"] for inference in kept.values() if "still" in inference]
-    if stills:  # the same tasks and start states in every seed, so one pair of numbers
-        test, train = (float(np.mean([still[i] for still in stills])) for i in (0, 1))
-        parts.append(f"the zero action {test:.{decimals}f} and {train:.{decimals}f}")
+        recorded = [s.still for s in task_sets if s.still is not None]
+        stills.append(float(np.mean(recorded)) if recorded else None)
+    if None not in stills:  # the same tasks and start states in every seed, so one number per set
+        parts.append(f"the zero action {stills[0]:.{decimals}f} and {stills[1]:.{decimals}f}")
     seed_list = ", ".join(map(str, kept))
+    counts = sorted({f"{i.test.n_tasks} test and {i.train.n_tasks} training" for i in kept.values()})
     return (
-        f"- {algo_name(algo)}, {env_name(env_id)} (seed{'s' if len(kept) > 1 else ''} {seed_list}): "
-        + "; ".join(parts)
-        + "."
+        f"- {algo_name(algo)}, {env_name(env_id)} (seed{'s' if len(kept) > 1 else ''} {seed_list}; "
+        f"{' or '.join(counts)} tasks): " + "; ".join(parts) + "."
     )
 
 
@@ -311,7 +331,7 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
     if inferences:
         footer += [
             "",
-            "The final model's return with its own adapted z against the next task's z, on the first 20 test "
+            "The final model's return with its own adapted z against the next task's z, on the first test "
             "and training tasks (`task_inference_<z estimate>.json` in the run folders; mean over the seeds "
             "that kept it; per seed the difference ± its standard error over the tasks), and the zero action's "
             "return from the same start states (test, training):",
