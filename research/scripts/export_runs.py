@@ -22,13 +22,12 @@ from sb3_pearl_zoo.experiment import CONFIG_FILE, EVALUATIONS_FILE, find_run, is
 from sb3_pearl_zoo.run_logger import PROGRESS_FILE
 
 EXPORTED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, PROGRESS_FILE)
-ANALYSIS_FILES = RESULT_FILES  # written into run folders after training, so they may come later
 
 
 def copy_missing_analyses(run_dir: pathlib.Path, target: pathlib.Path) -> list[pathlib.Path]:
     """Copy the analyses of ``run_dir`` that ``target`` does not hold yet; returns the copied files."""
     copied = []
-    for analysis in sorted(run_dir.glob(ANALYSIS_FILES)):
+    for analysis in sorted(run_dir.glob(RESULT_FILES)):  # written after training, so they may come later
         if not (target / analysis.name).exists():
             shutil.copy2(analysis, target / analysis.name)
             copied.append(target / analysis.name)
