@@ -9,8 +9,8 @@ is run three times from the same start state, with
 - ``prior_mean``: z = 0, the prior's mean (no adaptation);
 
 and once with the zero action throughout (``still``: the static head on gaze, standing still on social
-navigation, driving straight ahead on the racer), a policy-free yardstick of how hard each task set is, so that a gap between training and test
-tasks can be told from a difference in the two sets' make-up.
+navigation, driving straight ahead on the racer), a policy-free yardstick of how hard each task set is, so
+that a gap between training and test tasks can be told from a difference in the two sets' make-up.
 
 ``own`` above ``other`` on the training tasks means the policy acts on z and the encoder tells the
 training tasks apart; the same gap on the test tasks means that inference generalises. The script also
