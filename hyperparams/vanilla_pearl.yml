@@ -108,7 +108,7 @@ SocialRL/GazeControlNonLinear-v0:
 SocialRL/SocialNavigation-v0:
   env_kwargs:
     observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
-  n_timesteps: 250000           # RBF-PEARL 29.5, 27.8 and 35.0 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 0-2); this variant not yet run at this scale
+  n_timesteps: 250000           # RBF-PEARL 29.5, 27.8 and 35.0 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 0-2); Vanilla PEARL 35.8 there (seed 0)
   latent_dim: 5
   n_initial_steps: 125          # 400 tasks x 125 = 50,000, as 100 x 500 were
   n_prior_steps: 250
