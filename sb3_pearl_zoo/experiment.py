@@ -33,7 +33,15 @@ from sb3_pearl_zoo.config_file import CONFIG_FILE, read_config, write_config
 from sb3_pearl_zoo.hyperparams import ConfigError
 from sb3_pearl_zoo.registry import ALGORITHMS, ALGOS, PEARL_ALGORITHMS, get_algorithm
 from sb3_pearl_zoo.run_config import EVAL_SEED, RunConfig
-from sb3_pearl_zoo.run_folders import env_slug, final_file, find_run, is_finished, new_run_dir, same_config
+from sb3_pearl_zoo.run_folders import (
+    configured_runs,
+    env_slug,
+    final_file,
+    find_run,
+    is_finished,
+    new_run_dir,
+    same_config,
+)
 from sb3_pearl_zoo.run_training import EVALUATIONS_FILE
 from sb3_pearl_zoo.training_job import TrainingJob
 
@@ -51,6 +59,7 @@ __all__ = [
     "RunConfig",
     "check_constructible",
     "check_hyperparameter_values",
+    "configured_runs",
     "constructor_defaults",
     "constructor_kwargs",
     "env_arguments",

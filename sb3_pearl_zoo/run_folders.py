@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+from collections.abc import Iterator
 from typing import Any
 
 from sb3_pearl_zoo.checkpoints import MODEL_FILE
@@ -85,6 +86,13 @@ def find_run(log_folder: str | pathlib.Path, config: RunConfig) -> pathlib.Path 
     matches = [path for path in candidates if (path / CONFIG_FILE).is_file() and same_config(read_config(path), config)]
     finished = [path for path in matches if is_finished(path, config)]
     return (finished or matches or [None])[0]
+
+
+def configured_runs(log_folder: str | pathlib.Path) -> Iterator[tuple[pathlib.Path, RunConfig]]:
+    """Every run folder ``log_folder/<algo>/<name>/`` that holds a ``config.yml``, with its configuration,
+    in path order: what scripts that walk a whole log folder (export, analyses) start from."""
+    for config_file in sorted(pathlib.Path(log_folder).glob(f"*/*/{CONFIG_FILE}")):
+        yield config_file.parent, read_config(config_file.parent)
 
 
 def is_finished(run_dir: pathlib.Path, config: RunConfig) -> bool:

@@ -32,6 +32,7 @@ from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
 from sb3_pearl.rl2 import RL2
 from sb3_pearl_zoo import config_file
 from sb3_pearl_zoo.experiment import (
+    configured_runs,
     find_run,
     is_finished,
     read_config,
@@ -243,6 +244,19 @@ def test_run_folders_count_up(tmp_path):
     assert sorted(path.name for path in (tmp_path / "sac200").iterdir()) == [
         "SocialRL-PointRobot-v0_1",
         "SocialRL-PointRobot-v0_2",
+    ]
+
+
+def test_configured_runs_lists_every_run_folder_with_its_config_and_nothing_else(tmp_path):
+    first, second = tiny_config("rbf_pearl", seed=1), tiny_config("sac200", seed=2)
+    for config, name in ((first, "SocialRL-PointRobot-v0_1"), (second, "SocialRL-PointRobot-v0_1")):
+        (tmp_path / config.algo / name).mkdir(parents=True)
+        write_config(tmp_path / config.algo / name, config, ["train.py"])
+    (tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_2").mkdir()  # a folder whose run never wrote its config
+    (tmp_path / "rbf_pearl" / "events_1").mkdir()
+    assert list(configured_runs(tmp_path)) == [
+        (tmp_path / "rbf_pearl" / "SocialRL-PointRobot-v0_1", first),
+        (tmp_path / "sac200" / "SocialRL-PointRobot-v0_1", second),
     ]
 
 

@@ -18,7 +18,7 @@ import pathlib
 import shutil
 
 from research.scripts.run_task_inference import RESULT_FILES
-from sb3_pearl_zoo.experiment import CONFIG_FILE, EVALUATIONS_FILE, find_run, is_finished, read_config
+from sb3_pearl_zoo.experiment import CONFIG_FILE, EVALUATIONS_FILE, configured_runs, find_run, is_finished
 from sb3_pearl_zoo.run_logger import PROGRESS_FILE
 
 EXPORTED_FILES = (CONFIG_FILE, EVALUATIONS_FILE, PROGRESS_FILE)
@@ -40,9 +40,7 @@ def export(
     """Copy the finished runs of ``source`` into ``dest``; returns ``(copied, unfinished)`` source folders
     and the analyses copied into runs exported before."""
     copied, unfinished, analyses = [], [], []
-    for config_file in sorted(source.glob(f"*/*/{CONFIG_FILE}")):
-        run_dir = config_file.parent
-        config = read_config(run_dir)
+    for run_dir, config in configured_runs(source):
         if not is_finished(run_dir, config):
             unfinished.append(run_dir)
             continue

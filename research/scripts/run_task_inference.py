@@ -27,7 +27,7 @@ import sys
 from research.experiments.task_inference import evaluate_run
 from sb3_pearl.common.atomic_files import write_text_atomically
 from sb3_pearl.pearl.pearl import POSTERIOR_ESTIMATES
-from sb3_pearl_zoo.experiment import CONFIG_FILE, is_finished, read_config
+from sb3_pearl_zoo.experiment import configured_runs, is_finished
 from sb3_pearl_zoo.registry import PEARL_ALGORITHMS
 
 LOCK_FILE = ".task_inference.lock"
@@ -44,9 +44,7 @@ def pending_runs(log_folder: pathlib.Path, posterior: str | None = None) -> list
     """``(run folder, z estimate)`` of the finished PEARL runs under ``log_folder`` without a result for
     ``posterior`` (None: each run's own meta-test estimate)."""
     pending = []
-    for config_file in sorted(log_folder.glob(f"*/*/{CONFIG_FILE}")):
-        run_dir = config_file.parent
-        config = read_config(run_dir)
+    for run_dir, config in configured_runs(log_folder):
         if config.algo not in PEARL_ALGORITHMS:
             continue
         estimate = posterior or config.eval_posterior
