@@ -48,7 +48,7 @@ SocialRL/PointRobot-v0:          # 20-step episodes: 10 of them are the meta-tes
     n_train_tasks: 100
 
 SocialRL/Racer-v0:               # 200-step episodes
-  n_timesteps: 200000
+  n_timesteps: 200000           # 3.4 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seed 0)
   eval_freq: 3                   # 4,000 steps per iteration
   paper:
     n_timesteps: 1100000
