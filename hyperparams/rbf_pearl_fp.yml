@@ -73,7 +73,7 @@ SocialRL/PointRobot-v0:
     eval_freq: 25
 
 SocialRL/Racer-v0:
-  n_timesteps: 200000           # RBF-PEARL 24.1-28.4 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 1, 2); RBF-PEARL-fp 33.4 there (seed 0)
+  n_timesteps: 200000           # RBF-PEARL 24.1-28.4 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 1, 2); RBF-PEARL-fp 33.4 and 33.0 there (seeds 0, 1)
   latent_dim: 3
   paper:
     n_timesteps: 1100000

@@ -71,7 +71,7 @@ SocialRL/PointRobot-v0:
     eval_freq: 25
 
 SocialRL/Racer-v0:
-  n_timesteps: 200000           # Vanilla PEARL 31.4 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seed 0; RBF-PEARL 24.1-28.4 there)
+  n_timesteps: 200000           # Vanilla PEARL 31.4 and 25.6 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 0, 1; RBF-PEARL 24.1-28.4 there)
   latent_dim: 3
   paper:
     n_timesteps: 1100000
