@@ -48,7 +48,7 @@ SocialRL/PointRobot-v0:          # 20-step episodes: 10 of them are the meta-tes
     n_train_tasks: 100
 
 SocialRL/Racer-v0:               # 200-step episodes
-  n_timesteps: 200000           # 3.4 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seed 0)
+  n_timesteps: 200000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 3                   # 4,000 steps per iteration
   paper:
     n_timesteps: 1100000
@@ -56,7 +56,7 @@ SocialRL/Racer-v0:               # 200-step episodes
     n_inner_episodes: 10
 
 SocialRL/GazeControl-v0:         # 1000-step episodes: the inner step sees 1000 steps, the meta-test 200
-  n_timesteps: 250000           # 12.5 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seed 0)
+  n_timesteps: 250000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 1                   # 20,000 steps per iteration
   paper:
     n_timesteps: 1600000
@@ -74,7 +74,7 @@ SocialRL/GazeControlNonLinear-v0:
 SocialRL/SocialNavigation-v0:    # 500-step episodes
   env_kwargs:
     observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
-  n_timesteps: 250000           # 9.9 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seed 0)
+  n_timesteps: 250000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 1                   # 10,000 steps per iteration
   paper:
     n_timesteps: 6000000

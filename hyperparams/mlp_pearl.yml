@@ -71,14 +71,14 @@ SocialRL/PointRobot-v0:
     eval_freq: 25
 
 SocialRL/Racer-v0:
-  n_timesteps: 200000           # PEARL 31.0 and 23.6 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 0, 1; RBF-PEARL 24.1-28.4 there)
+  n_timesteps: 200000           # within 45 CPU min in fp32 on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   latent_dim: 3
   paper:
     n_timesteps: 1100000
     eval_freq: 5
 
 SocialRL/GazeControl-v0:
-  n_timesteps: 250000           # issue 19's budget grid: 817 at 150,000 -> 880 at 250,000 (400 tasks, last 5); linear gaze 27.5 CPU min on the AMX Xeon (reproduction_v2 seed 0), 31.1 and 35.4 on the AMD EPYC without bf16 units (seeds 1, 2); PEARL 42.3 on the AMD EPYC (reproduction_v2 seed 0)
+  n_timesteps: 250000           # issue 19's budget grid: 817 at 150,000 -> 880 at 250,000 (400 tasks, last 5); within 45 CPU min in fp32 on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   latent_dim: 3
   n_initial_steps: 100          # 400 tasks x 100 = 40,000 steps; a whole 1000-step episode each would spend 400,000
   buffer_size: 3500             # per task: the initial 100 + 3 rounds of 1000 (a task is drawn 0.5 times on average)
@@ -92,7 +92,7 @@ SocialRL/GazeControl-v0:
     buffer_size: 20000           # 100 tasks x 20,000 x 996 features = 8 GB; a task collects about 18,000
 
 SocialRL/GazeControlNonLinear-v0:
-  n_timesteps: 250000           # issue 19's budget grid: 817 at 150,000 -> 880 at 250,000 (400 tasks, last 5); linear gaze 27.5 CPU min on the AMX Xeon (reproduction_v2 seed 0), 31.1 and 35.4 on the AMD EPYC without bf16 units (seeds 1, 2); non-linear gaze 33.6, 38.3 and 35.6 CPU min on the AMD EPYC (RBF-PEARL reproduction_v2 seeds 0-2); PEARL 39.9 there (seed 0)
+  n_timesteps: 250000           # issue 19's budget grid: 817 at 150,000 -> 880 at 250,000 (400 tasks, last 5); within 45 CPU min in fp32 on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   latent_dim: 3
   n_initial_steps: 100          # 400 tasks x 100 = 40,000 steps; a whole 1000-step episode each would spend 400,000
   buffer_size: 3500             # per task: the initial 100 + 3 rounds of 1000 (a task is drawn 0.5 times on average)
@@ -108,7 +108,7 @@ SocialRL/GazeControlNonLinear-v0:
 SocialRL/SocialNavigation-v0:
   env_kwargs:
     observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
-  n_timesteps: 250000           # RBF-PEARL 29.5, 27.8 and 35.0 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seeds 0-2); PEARL 36.5 there (seed 0)
+  n_timesteps: 250000           # within 45 CPU min in fp32 on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   latent_dim: 5
   policy_kwargs:
     transform_units: 5

@@ -37,7 +37,7 @@ SocialRL/PointRobot-v0:          # a trial: 200 + 20 steps
     n_train_tasks: 100
 
 SocialRL/Racer-v0:               # a trial: 200 + 200 steps
-  n_timesteps: 200000           # 18.3 CPU min on the AMD EPYC without bf16 units (reproduction_v2 seed 0, beside a CI run)
+  n_timesteps: 200000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 10000
   n_steps: 4000
   batch_size: 1000

@@ -193,3 +193,18 @@ def test_a_task_inference_file_of_another_seed_is_refused(results):
     write_task_inference(results / "rbf_pearl" / f"{SLUG}_1", 1, test=(55.0, 50.0))  # the folder holds seed 0
     with pytest.raises(PlotError, match="not this run"):
         reproduction_state.state_table(results, last=2)
+
+
+def test_the_budget_rule_reads_only_runs_made_whole_on_the_epyc(results):
+    # rbf_pearl seed 1 (20 min) and both references (10 min) ran on the EPYC; seed 0's 10 minutes on the Xeon
+    # and a resume on the Xeon are not the rule's machine, even when they cost more.
+    write_run(results, "mlp_pearl", 0, [0.0, 50.0, 60.0], cpu_seconds=3000.0)
+    write_run(results, "vanilla_pearl", 0, [0.0, 50.0, 60.0], cpu_seconds=6000.0, resumed_on=["Intel Xeon"])
+    write_run(results, "rbf_pearl_fp", 0, [0.0, 50.0, 60.0], cpu="Intel(R) Xeon(R)", cpu_seconds=9000.0)
+    table = reproduction_state.state_table(results, last=2)
+    assert "- Racer: 4 runs, the costliest 50.0 (PEARL seed 0); 1 above 45: PEARL seed 0 50.0." in table
+    write_run(results, "mlp_pearl", 1, [0.0, 50.0, 60.0], cpu_seconds=2400.0)
+    (results / "mlp_pearl" / f"{SLUG}_1" / "progress.csv").write_text("time/cpu_seconds\n1200.0\n")
+    assert "- Racer: 5 runs, the costliest 40.0 (PEARL seed 1); none above 45." in (
+        reproduction_state.state_table(results, last=2)
+    )

@@ -16,9 +16,9 @@ and each seed's CPU minutes. Under the table, per env, the share of the task-bli
 meta-RL method closes, from the seed means of the same score; and, for the PEARL runs that kept one
 (``research/scripts/run_task_inference.py``), the final model's return on the first test and training
 tasks with its own adapted z against another task's (issue 19 asks the test tasks' own z to be clearly
-above). ``--write`` replaces the lines between
-``<!-- state-table:start -->`` and ``<!-- state-table:end -->`` of a Markdown file; the prose around
-them stays the author's.
+above); and, per env, the costliest run on the AMD EPYC against issue 19's 45-minute rule. ``--write``
+replaces the lines between ``<!-- state-table:start -->`` and ``<!-- state-table:end -->`` of a Markdown
+file; the prose around them stays the author's.
 """
 
 from __future__ import annotations
@@ -61,6 +61,9 @@ NOTED_CPUS_FILE = "cpus.yml"
 CPU_LETTERS = {"EPYC": "E", "Xeon": "X"}
 REFERENCE_ALGOS = ("blind_sac", "oracle_sac")
 SEEDS = (0, 1, 2)
+# Issue 19's budget rule: every cpu-scale run in at most this many CPU minutes (one core, fp32) on a CPU
+# without bf16 units, the machine class CI runs on: here the AMD EPYC.
+RULE_CPU, RULE_MINUTES = "E", 45.0
 
 
 @dataclass(frozen=True)
@@ -275,6 +278,32 @@ def gap_line(env_id: str, algos: dict[str, dict[int, SeedResult]], decimals: int
     return line + ("; " + ", ".join(parts) if parts else "") + "."
 
 
+def cost_line(env_id: str, algos: dict[str, dict[int, SeedResult]]) -> str | None:
+    """The budget rule on ``env_id``: how many runs ran whole on the rule's machine class, the costliest of
+    them, and those above the limit (None when no run did). Runs that started or resumed on another CPU kind
+    are left out: their CPU minutes are not the rule's machine's."""
+    ruled = [
+        (result.cpu_minutes, algo, result.seed)
+        for algo, seeds in algos.items()
+        for result in seeds.values()
+        if result.cpu == RULE_CPU and not result.wall_clock
+    ]
+    if not ruled:
+        return None
+    minutes, algo, seed = max(ruled)
+    over = sorted((item for item in ruled if item[0] > RULE_MINUTES), reverse=True)
+    verdict = (
+        f"none above {RULE_MINUTES:.0f}"
+        if not over
+        else f"{len(over)} above {RULE_MINUTES:.0f}: "
+        + ", ".join(f"{algo_name(name)} seed {number} {cost:.1f}" for cost, name, number in over)
+    )
+    return (
+        f"- {env_name(env_id)}: {len(ruled)} run{'s' if len(ruled) > 1 else ''}, the costliest "
+        f"{minutes:.1f} ({algo_name(algo)} seed {seed}); {verdict}."
+    )
+
+
 def inference_line(algo: str, env_id: str, seeds: dict[int, SeedResult], decimals: int) -> str | None:
     """Own z against another task's on the test and training tasks, over the seeds that kept the check (per
     seed the difference ± its standard error over the tasks)."""
@@ -310,7 +339,7 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
         f"| run | seed 0 | seed 1 | seed 2 | last {last}, mean ± std | final, mean ± std | CPU min |\n"
         "|---|---|---|---|---|---|---|"
     )
-    rows, gaps, inferences = [], [], []
+    rows, gaps, inferences, costs = [], [], [], []
     for env_id in sort_envs(list(cells)):
         for algo in sort_algos(list(cells[env_id])):
             rows.append(table_row(algo, env_id, cells[env_id][algo], decimals))
@@ -320,6 +349,9 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
         gap = gap_line(env_id, cells[env_id], decimals)
         if gap:
             gaps.append(gap)
+        cost = cost_line(env_id, cells[env_id])
+        if cost:
+            costs.append(cost)
     planned = planned_cells()
     done = sum(seed in cells.get(env_id, {}).get(algo, {}) for algo, env_id, seed in planned)
     carried = sum(len(algos.get("sac200", {})) for algos in cells.values())
@@ -336,6 +368,13 @@ def state_table(results: pathlib.Path, last: int = 5, decimals: int = 1) -> str:
             "that kept it; per seed the difference ± its standard error over the tasks), and the zero action's "
             "return from the same start states (test, training):",
             *inferences,
+        ]
+    if costs:
+        footer += [
+            "",
+            f"The {RULE_MINUTES:.0f}-minute rule on the AMD EPYC (E, no bf16 units; CPU minutes of the runs that ran "
+            "there whole):",
+            *costs,
         ]
     footer += [
         "",
