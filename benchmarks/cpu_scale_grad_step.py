@@ -3,7 +3,8 @@
 For each env and each PEARL variant of ``--algos`` (default RBF-PEARL), the model is built from its
 cpu-scale configuration (10 training tasks, to collect less before timing), fills its buffer with the
 initial collection, and times ``--steps`` gradient steps per repeat, alternating the ``--precisions``; the
-median over ``--repeats`` is reported and written to ``--out`` (with ``bf16 / fp32`` when both are timed).
+median over ``--repeats`` is reported and written to ``--out`` as ``{"threads", "steps", "results": {env id:
+{algo: {"fp32_ms", "bf16_ms", "ratio"}}}}`` (the timed precisions; ``ratio`` is bf16 / fp32 when both are).
 
     python benchmarks/cpu_scale_grad_step.py [--envs ID ...] [--algos NAME ...] [--precisions fp32 bf16]
         [--steps 60] [--repeats 3] [--threads 1] [--out FILE]
@@ -61,8 +62,7 @@ def main() -> None:
         cell = {f"{p}_ms": round(v, 2) for p, v in medians.items()}
         if len(medians) == len(PRECISIONS):
             cell["ratio"] = medians["bf16"] / medians["fp32"]
-        # One algorithm keeps the file's earlier shape ({env: cell}); several nest by algorithm.
-        results.setdefault(env_id, {}).update(cell if len(args.algos) == 1 else {algo: cell})
+        results.setdefault(env_id, {})[algo] = cell
         timed = ", ".join(f"{p} {v:.1f} ms" for p, v in medians.items())
         print(f"{env_id}, {algo}: {timed} per step", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
