@@ -55,3 +55,22 @@ def test_a_run_without_kl_columns_is_refused(tmp_path):
     write_progress(tmp_path / "sac", [{"eval/mean_reward": 1.0}])
     with pytest.raises(SystemExit, match="logs no train/kl_dim"):
         latent_usage(tmp_path / "sac", last=5, min_kl=1.0)
+
+
+def test_the_kl_splits_into_the_variances_part_and_the_means_closed_form(tmp_path):
+    # One dimension with variance 0.01 and mean 0 (all KL from the variance), one with variance 1 and mean 3
+    # (all from the mean): KL = (var + mean^2 - 1 - ln var) / 2. With a constant variance the bound is exact.
+    sharp = (0.01 - 1 - np.log(0.01)) / 2
+    row = {
+        "train/kl_dim_0": sharp,
+        "train/kl_dim_1": 4.5,
+        "train/posterior_var_dim_0": 0.01,
+        "train/posterior_var_dim_1": 1.0,
+    }
+    write_progress(tmp_path / "run", [row, row])
+
+    result = latent_usage(tmp_path / "run", last=2, min_kl=1.0)
+
+    assert result["kl_variances"] == pytest.approx(sharp)
+    assert result["kl_means_at_most"] == pytest.approx(4.5)
+    assert result["kl_variances"] + result["kl_means_at_most"] == pytest.approx(result["kl_total"])

@@ -9,6 +9,12 @@ the mean over its last ``--last`` logged iterations: each dimension's KL and var
 dimensions (nats about the task that z can carry per context), and how many dimensions are used (KL above
 ``--min-kl`` nats).
 
+It also splits the KL by where it comes from. Per dimension KL = (var + mean^2 - 1 - ln var) / 2, averaged over
+tasks: the part that the logged mean variance alone accounts for, (v - 1 - ln v) / 2, and the rest, which is
+at least the posterior means' share E[mean^2] / 2 (at least, because ln of the mean variance exceeds the mean
+of ln var). A posterior that codes the task by sharpening around the prior's centre has nearly all of its KL
+in the variance part; one whose means wander far from the prior has it in the rest (``kl_means_at_most``).
+
     python -m research.experiments.latent_usage RUN_DIR [RUN_DIR ...] [--last 5] [--min-kl 1.0] [--out FILE]
 """
 
@@ -20,6 +26,7 @@ import pathlib
 import re
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import yaml
 
@@ -42,6 +49,7 @@ def latent_usage(run_dir: pathlib.Path, last: int, min_kl: float) -> dict[str, A
     tail = logged.iloc[-last:]
     kl = tail[kl_columns].to_numpy().mean(axis=0)
     variance = tail[variance_columns].to_numpy().mean(axis=0)
+    kl_of_variances = (variance - 1 - np.log(variance)) / 2
     config = yaml.safe_load((run_dir / "config.yml").read_text()) if (run_dir / "config.yml").is_file() else {}
     return {
         "algo": config.get("algo"),
@@ -52,6 +60,8 @@ def latent_usage(run_dir: pathlib.Path, last: int, min_kl: float) -> dict[str, A
         "kl_per_dim": kl.round(4).tolist(),
         "variance_per_dim": variance.round(5).tolist(),
         "kl_total": float(kl.sum()),
+        "kl_variances": float(kl_of_variances.sum()),
+        "kl_means_at_most": float((kl - kl_of_variances).sum()),
         "dims_used": int((kl > min_kl).sum()),
         "latent_dim": len(dims),
     }
@@ -70,13 +80,17 @@ def main() -> None:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"| run | kl_lambda | KL per dimension (nats) | posterior variance | KL total | dims above {args.min_kl} |")
-    print("|---|---|---|---|---|---|")
+    print(
+        f"| run | kl_lambda | KL per dimension (nats) | posterior variance | KL total | of it: the variances, "
+        f"the means at most | dims above {args.min_kl} |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for run_dir, result in results.items():
         kl = " / ".join(f"{value:.2f}" for value in result["kl_per_dim"])
         variance = " / ".join(f"{value:.3f}" for value in result["variance_per_dim"])
         print(
             f"| {run_dir} | {result['kl_lambda']} | {kl} | {variance} | {result['kl_total']:.1f} "
+            f"| {result['kl_variances']:.1f}, {result['kl_means_at_most']:.1f} "
             f"| {result['dims_used']} of {result['latent_dim']} |"
         )
 
