@@ -17,6 +17,7 @@ from envs import RacerEnv
 from sb3_pearl import PEARL
 from sb3_pearl_zoo import plots
 from sb3_pearl_zoo.plots import PlotError
+from sb3_pearl_zoo.plots.runs import npz_keys
 
 POINT = "SocialRL/PointRobot-v0"
 RACER = "SocialRL/Racer-v0"
@@ -661,3 +662,11 @@ def test_table_and_curves_score_the_success_rate_where_runs_recorded_it(tmp_path
     plain = write_run(tmp_path / "plain", "rbf_pearl", reach, 1, np.zeros((3, N_TASKS)), META_STEPS)
     with pytest.raises(PlotError, match=r"no success record \('task_successes'\)"):
         plots.final_table(plain.parents[1], [reach], reps=50, score="success")
+
+
+def test_npz_keys_lists_the_arrays_without_loading_them_and_names_a_damaged_file(tmp_path):
+    np.savez(tmp_path / "evaluations.npz", timesteps=np.array([1]), task_returns_mean=np.zeros((1, 2, 1)))
+    assert sorted(npz_keys(tmp_path / "evaluations.npz")) == ["task_returns_mean", "timesteps"]
+    (tmp_path / "damaged.npz").write_bytes(b"not a zip")
+    with pytest.raises(PlotError, match=r"damaged\.npz is not a readable \.npz archive of arrays"):
+        npz_keys(tmp_path / "damaged.npz")

@@ -214,16 +214,31 @@ def load_evaluations(run_dir: Path, algo: str, posterior: str | None = None, sco
     return Evaluations(run_dir, algo, timesteps, results.mean(axis=1), task_returns)
 
 
+NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile)
+
+
+def unreadable_npz(path: Path, error: Exception) -> PlotError:
+    """The error for an ``.npz`` file that ``np.load`` cannot read, naming the file."""
+    return PlotError(f"{path} is not a readable .npz archive of arrays (damaged, or not train.py's): {error}")
+
+
 def read_npz(path: Path) -> dict[str, np.ndarray]:
     """Every array of an ``.npz`` file (arrays only, no pickles), with a :class:`PlotError` naming the file
     where it is not a readable archive of arrays."""
     try:
         with np.load(path, allow_pickle=False) as data:
             return {key: np.asarray(data[key]) for key in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
-        raise PlotError(
-            f"{path} is not a readable .npz archive of arrays (damaged, or not train.py's): {error}"
-        ) from error
+    except NPZ_ERRORS as error:
+        raise unreadable_npz(path, error) from error
+
+
+def npz_keys(path: Path) -> list[str]:
+    """The array names of an ``.npz`` file, read from its index without loading the arrays."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return list(data.files)
+    except NPZ_ERRORS as error:
+        raise unreadable_npz(path, error) from error
 
 
 def own_estimate(run_dir: Path) -> str:

@@ -25,8 +25,8 @@ from sb3_pearl_zoo.plots.runs import (
     estimate_key,
     load_env_runs,
     load_evaluations,
+    npz_keys,
     own_estimate,
-    read_npz,
     sort_algos,
 )
 
@@ -134,7 +134,7 @@ def sort_rows(rows: Sequence[str]) -> list[str]:
 def scored(run_dir: Path, estimate: str) -> bool:
     """Whether a PEARL run's meta-tests scored the z estimate ``estimate`` (its own or ``--eval-also``)."""
     try:
-        estimate_key(run_dir, estimate, list(read_npz(run_dir / "evaluations.npz")))
+        estimate_key(run_dir, estimate, npz_keys(run_dir / "evaluations.npz"))
     except PlotError:
         return False
     return True
