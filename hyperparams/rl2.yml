@@ -46,7 +46,7 @@ SocialRL/Racer-v0:               # a trial: 200 + 200 steps
     eval_freq: 25000
 
 SocialRL/GazeControl-v0:         # a trial: 200 + 1000 steps
-  n_timesteps: 250000
+  n_timesteps: 250000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 15000
   n_steps: 12000
   batch_size: 3000
@@ -66,7 +66,7 @@ SocialRL/GazeControlNonLinear-v0:
 SocialRL/SocialNavigation-v0:    # a trial: 200 + 500 steps
   env_kwargs:
     observation: scaled       # [-1, 1] with headings as cos, sin: SAC reaches goals only so (nav_sac_probe)
-  n_timesteps: 250000
+  n_timesteps: 250000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 7500
   n_steps: 7000
   batch_size: 1750

@@ -74,3 +74,18 @@ def test_the_kl_splits_into_the_variances_part_and_the_means_closed_form(tmp_pat
     assert result["kl_variances"] == pytest.approx(sharp)
     assert result["kl_means_at_most"] == pytest.approx(4.5)
     assert result["kl_variances"] + result["kl_means_at_most"] == pytest.approx(result["kl_total"])
+
+
+def test_with_varying_variances_the_remainder_bounds_the_means_share_from_above(tmp_path):
+    # Two iterations of one dimension with mean 0 and variances 0.01 and 0.5: the means' share is 0, the
+    # remainder (ln of the mean variance minus the mean of ln var) / 2 > 0, by Jensen.
+    variances = np.array([0.01, 0.5])
+    kls = (variances - 1 - np.log(variances)) / 2
+    rows = [{"train/kl_dim_0": kl, "train/posterior_var_dim_0": v} for kl, v in zip(kls, variances, strict=True)]
+    write_progress(tmp_path / "run", rows)
+
+    result = latent_usage(tmp_path / "run", last=2, min_kl=1.0)
+
+    jensen_gap = (np.log(variances.mean()) - np.log(variances).mean()) / 2
+    assert result["kl_means_at_most"] == pytest.approx(jensen_gap)
+    assert result["kl_means_at_most"] > 0

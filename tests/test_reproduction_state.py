@@ -203,8 +203,15 @@ def test_the_budget_rule_reads_only_runs_made_whole_on_the_epyc(results):
     write_run(results, "rbf_pearl_fp", 0, [0.0, 50.0, 60.0], cpu="Intel(R) Xeon(R)", cpu_seconds=9000.0)
     table = reproduction_state.state_table(results, last=2)
     assert "- Racer: 4 runs, the costliest 50.0 (PEARL seed 0); 1 above 45: PEARL seed 0 50.0." in table
+    # PEARL seed 0 cut to 20 minutes and a seed 1 of 40: none above the rule.
     write_run(results, "mlp_pearl", 1, [0.0, 50.0, 60.0], cpu_seconds=2400.0)
     (results / "mlp_pearl" / f"{SLUG}_1" / "progress.csv").write_text("time/cpu_seconds\n1200.0\n")
+    assert "- Racer: 5 runs, the costliest 40.0 (PEARL seed 1); none above 45." in (
+        reproduction_state.state_table(results, last=2)
+    )
+    # A run that logged only the wall clock has no CPU minutes to hold against the rule, however long it took.
+    wall = write_run(results, "mlp_pearl", 2, [0.0, 50.0, 60.0])
+    (wall / "progress.csv").write_text("time/time_elapsed\n9000.0\n")
     assert "- Racer: 5 runs, the costliest 40.0 (PEARL seed 1); none above 45." in (
         reproduction_state.state_table(results, last=2)
     )
