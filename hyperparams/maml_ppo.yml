@@ -64,7 +64,7 @@ SocialRL/GazeControl-v0:         # 1000-step episodes: the inner step sees 1000 
     n_inner_episodes: 10
 
 SocialRL/GazeControlNonLinear-v0:
-  n_timesteps: 250000
+  n_timesteps: 250000           # within 45 CPU min on one core without bf16 units (docs/training.md, "The cpu scale's cost")
   eval_freq: 1
   paper:
     n_timesteps: 1800000
