@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from research.experiments.latent_usage import latent_usage
+from research.experiments.latent_usage import latent_usage, summarise_cells
 
 
 def write_progress(run_dir, rows: list[dict]) -> None:
@@ -89,3 +89,32 @@ def test_with_varying_variances_the_remainder_bounds_the_means_share_from_above(
     jensen_gap = (np.log(variances.mean()) - np.log(variances).mean()) / 2
     assert result["kl_means_at_most"] == pytest.approx(jensen_gap)
     assert result["kl_means_at_most"] > 0
+
+
+def test_runs_are_summed_up_per_cell_with_their_collapsed_seeds(tmp_path):
+    def run(name: str, algo: str, seed: int, kls: list[float]) -> dict:
+        run_dir = tmp_path / name
+        row = {f"train/kl_dim_{dim}": kl for dim, kl in enumerate(kls)}
+        row |= {f"train/posterior_var_dim_{dim}": 0.5 for dim in range(len(kls))}
+        run_dir.mkdir()
+        pd.DataFrame([row]).to_csv(run_dir / "progress.csv", index=False)
+        (run_dir / "config.yml").write_text(
+            yaml.safe_dump({"algo": algo, "env_id": "SocialRL/Racer-v0", "seed": seed, "hyperparams": {}})
+        )
+        return latent_usage(run_dir, last=1, min_kl=1.0)
+
+    results = {
+        "b1": run("b1", "vanilla_pearl", 1, [3.0, 0.1, 0.2]),
+        "a": run("a", "rbf_pearl", 0, [2.0, 2.0, 2.0]),
+        "b0": run("b0", "vanilla_pearl", 0, [5.0, 0.5, 1.5]),
+    }
+
+    cells = summarise_cells(results)
+
+    assert [(cell["algo"], cell["seeds"]) for cell in cells] == [("rbf_pearl", [0]), ("vanilla_pearl", [0, 1])]
+    vanilla = cells[1]
+    assert vanilla["dims_used"] == [2, 1]
+    assert vanilla["seeds_with_a_collapsed_dim"] == 2
+    assert cells[0]["seeds_with_a_collapsed_dim"] == 0
+    assert vanilla["kl_total_mean"] == pytest.approx((7.0 + 3.3) / 2)
+    assert vanilla["kl_total_std"] == pytest.approx(np.std([7.0, 3.3]))

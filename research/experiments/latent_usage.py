@@ -15,7 +15,11 @@ at least the posterior means' share E[mean^2] / 2 (at least, because ln of the m
 of ln var). A posterior that codes the task by sharpening around the prior's centre has nearly all of its KL
 in the variance part; one whose means wander far from the prior has it in the rest (``kl_means_at_most``).
 
-    python -m research.experiments.latent_usage RUN_DIR [RUN_DIR ...] [--last 5] [--min-kl 1.0] [--out FILE]
+With ``--by-cell`` it also sums the runs up per algorithm and env (the posterior-collapse question of a grid:
+how many of each cell's seeds switch a dimension off, and the KL's mean over its seeds); ``--out`` then writes
+``{"runs": <the per-run results>, "cells": <the summary>}`` instead of the per-run results alone.
+
+    python -m research.experiments.latent_usage RUN_DIR [RUN_DIR ...] [--last 5] [--min-kl 1.0] [--by-cell] [--out FILE]
 """
 
 from __future__ import annotations
@@ -67,19 +71,47 @@ def latent_usage(run_dir: pathlib.Path, last: int, min_kl: float) -> dict[str, A
     }
 
 
+def summarise_cells(results: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """The runs grouped by (algorithm, env id), seeds in order: each seed's dimensions used, how many seeds use
+    fewer than all (a collapsed dimension), and the total KL's mean and std over the seeds (population std)."""
+    cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for result in results.values():
+        cells.setdefault((str(result["algo"]), str(result["env_id"])), []).append(result)
+    summary = []
+    for (algo, env_id), runs in sorted(cells.items()):
+        runs = sorted(runs, key=lambda run: (run["seed"] is None, run["seed"]))
+        kl_totals = np.array([run["kl_total"] for run in runs])
+        summary.append(
+            {
+                "algo": algo,
+                "env_id": env_id,
+                "seeds": [run["seed"] for run in runs],
+                "dims_used": [run["dims_used"] for run in runs],
+                "latent_dim": runs[0]["latent_dim"],
+                "seeds_with_a_collapsed_dim": sum(run["dims_used"] < run["latent_dim"] for run in runs),
+                "kl_total_mean": float(kl_totals.mean()),
+                "kl_total_std": float(kl_totals.std()),
+            }
+        )
+    return summary
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
     parser.add_argument("--last", type=int, default=5, help="logged iterations to average at the end (default 5)")
     parser.add_argument("--min-kl", type=float, default=1.0, help="nats above which a dimension counts as used")
+    parser.add_argument("--by-cell", action="store_true", help="also sum the runs up per algorithm and env")
     parser.add_argument("--out", type=pathlib.Path, help="JSON file to write")
     args = parser.parse_args()
     if args.last < 1:
         parser.error(f"--last must be >= 1, got {args.last}.")
     results = {str(run_dir): latent_usage(run_dir, args.last, args.min_kl) for run_dir in args.run_dirs}
+    cells = summarise_cells(results) if args.by_cell else None
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(results, indent=2) + "\n")
+        written: dict[str, Any] = results if cells is None else {"runs": results, "cells": cells}
+        args.out.write_text(json.dumps(written, indent=2) + "\n")
     print(
         f"| run | kl_lambda | KL per dimension (nats) | posterior variance | KL total | of it: the variances, "
         f"the means at most | dims above {args.min_kl} |"
@@ -93,6 +125,20 @@ def main() -> None:
             f"| {result['kl_variances']:.1f}, {result['kl_means_at_most']:.1f} "
             f"| {result['dims_used']} of {result['latent_dim']} |"
         )
+    if cells is not None:
+        print()
+        print(
+            f"| algorithm | env | seeds | dims above {args.min_kl} per seed | seeds with a collapsed dim | KL total |"
+        )
+        print("|---|---|---|---|---|---|")
+        for cell in cells:
+            seeds = ", ".join(str(seed) for seed in cell["seeds"])
+            used = ", ".join(f"{dims} of {cell['latent_dim']}" for dims in cell["dims_used"])
+            print(
+                f"| {cell['algo']} | {cell['env_id']} | {seeds} | {used} "
+                f"| {cell['seeds_with_a_collapsed_dim']} of {len(cell['seeds'])} "
+                f"| {cell['kl_total_mean']:.1f} ± {cell['kl_total_std']:.1f} |"
+            )
 
 
 if __name__ == "__main__":
