@@ -118,3 +118,13 @@ def test_runs_are_summed_up_per_cell_with_their_collapsed_seeds(tmp_path):
     assert cells[0]["seeds_with_a_collapsed_dim"] == 0
     assert vanilla["kl_total_mean"] == pytest.approx((7.0 + 3.3) / 2)
     assert vanilla["kl_total_std"] == pytest.approx(np.std([7.0, 3.3]))
+
+
+def test_a_cell_with_a_repeated_seed_is_refused(tmp_path):
+    results = {}
+    for name in ("first", "second"):
+        row = {"train/kl_dim_0": 2.0, "train/posterior_var_dim_0": 0.5}
+        write_progress(tmp_path / name, [row])
+        results[name] = latent_usage(tmp_path / name, last=1, min_kl=1.0)
+    with pytest.raises(SystemExit, match=r"seeds \[3, 3\] repeat"):
+        summarise_cells(results)

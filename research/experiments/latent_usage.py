@@ -80,12 +80,17 @@ def summarise_cells(results: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     summary = []
     for (algo, env_id), runs in sorted(cells.items()):
         runs = sorted(runs, key=lambda run: (run["seed"] is None, run["seed"]))
+        seeds = [run["seed"] for run in runs]
+        if len(set(seeds)) < len(seeds):
+            raise SystemExit(
+                f"{algo} on {env_id}: seeds {seeds} repeat; pass one run per seed (a cell averages over seeds)."
+            )
         kl_totals = np.array([run["kl_total"] for run in runs])
         summary.append(
             {
                 "algo": algo,
                 "env_id": env_id,
-                "seeds": [run["seed"] for run in runs],
+                "seeds": seeds,
                 "dims_used": [run["dims_used"] for run in runs],
                 "latent_dim": runs[0]["latent_dim"],
                 "seeds_with_a_collapsed_dim": sum(run["dims_used"] < run["latent_dim"] for run in runs),
