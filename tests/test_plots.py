@@ -18,6 +18,7 @@ from sb3_pearl import PEARL
 from sb3_pearl_zoo import plots
 from sb3_pearl_zoo.plots import PlotError
 from sb3_pearl_zoo.plots.runs import npz_keys
+from sb3_pearl_zoo.plots.table import ESTIMATE_ROW, format_cell, seed_note
 
 POINT = "SocialRL/PointRobot-v0"
 RACER = "SocialRL/Racer-v0"
@@ -142,10 +143,28 @@ def test_table_has_the_papers_layout_and_numbers(logdir):
     assert rows["PEARL"][0].startswith(f"**{mean[-1]:.1f}** ± {std[-1]:.1f}")  # best of the Racer column
     # Full SAC has the highest point-robot mean but is not ranked: RBF-PEARL is bold.
     assert rows["RBF-PEARL"][1].startswith("**") and "**" not in rows["SAC"][1]
-    assert (
-        "Seeds per cell: PEARL / Racer 2, PEARL / Point robot 2, RBF-PEARL / Racer 2, RBF-PEARL / Point robot 3"
-        in table
-    )
+    assert "Seeds per cell: 2, except RBF-PEARL / Point robot 3." in table
+
+
+def test_table_cell_of_one_seed_shows_neither_a_std_nor_an_interval():
+    one_seed = np.array([[1.0, 2.0, 3.0]])
+    assert format_cell(one_seed, (2.0, 2.0, 2.0), decimals=1, bold=False) == "2.0 (1 seed, IQM 2.0)"
+    assert format_cell(one_seed, (2.0, 2.0, 2.0), decimals=1, bold=True) == "**2.0** (1 seed, IQM 2.0)"
+    two_seeds = np.array([[1.0, 3.0], [3.0, 5.0]])
+    assert format_cell(two_seeds, (3.0, 2.0, 4.0), decimals=1, bold=False) == "3.0 ± 1.0 (IQM 3.0 [2.0, 4.0])"
+
+
+def test_table_seed_note_names_the_usual_count_and_lists_the_others():
+    def runs(n_seeds: int) -> np.ndarray:
+        return np.zeros((n_seeds, 4))
+
+    columns = {
+        RACER: {"mlp_pearl": runs(3), "rbf_pearl": runs(3), f"rbf_pearl{ESTIMATE_ROW}mean": runs(3)},
+        POINT: {"mlp_pearl": runs(1), "rbf_pearl": runs(3), f"rbf_pearl{ESTIMATE_ROW}mean": runs(3)},
+    }
+    assert seed_note(columns) == "Seeds per cell: 3, except PEARL / Point robot 1."
+    columns[POINT]["mlp_pearl"] = runs(3)
+    assert seed_note(columns) == "Seeds per cell: 3."
 
 
 def test_table_can_show_the_papers_numbers(logdir):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -103,11 +104,18 @@ def column_decimals(values: Sequence[float]) -> int:
 
 
 def format_cell(scores: np.ndarray, iqm: tuple[float, float, float], decimals: int, bold: bool) -> str:
-    """``mean ± std (IQM iqm [low, high])`` of a ``[seeds, tasks]`` matrix, the mean bold if it is the best."""
+    """``mean ± std (IQM iqm [low, high])`` of a ``[seeds, tasks]`` matrix, the mean bold if it is the best.
+
+    A cell of one seed reads ``mean (1 seed, IQM iqm)``: its std over seeds would print as 0 and its
+    bootstrap interval, resampling one run per task, as a single point, and both would look like precision.
+    """
     per_seed = scores.mean(axis=1)
     mean = f"{per_seed.mean():.{decimals}f}"
+    shown = f"**{mean}**" if bold else mean
+    if len(per_seed) == 1:
+        return f"{shown} (1 seed, IQM {iqm[0]:.{decimals}f})"
     iqm_text = ", ".join(f"{value:.{decimals}f}" for value in iqm[1:])
-    return f"{f'**{mean}**' if bold else mean} ± {per_seed.std():.{decimals}f} (IQM {iqm[0]:.{decimals}f} [{iqm_text}])"
+    return f"{shown} ± {per_seed.std():.{decimals}f} (IQM {iqm[0]:.{decimals}f} [{iqm_text}])"
 
 
 # A row of a PEARL variant scored with a further z estimate: ``<algorithm>@<estimate>``.
@@ -211,13 +219,21 @@ def cells_as_json(
 
 
 def seed_note(columns: dict[str, dict[str, np.ndarray]]) -> str:
-    """The note on seeds: one number if every cell has as many seeds, else the count of each cell."""
-    counts = {(algo, env_id): len(matrix) for env_id, scores in columns.items() for algo, matrix in scores.items()}
-    if len(set(counts.values())) == 1:
-        return f"Seeds per cell: {next(iter(counts.values()))}."
+    """The note on seeds: the count most cells have, then the cells that have another.
+
+    Estimate rows (``--also-posterior``) are left out: they score the runs of the row above them.
+    """
+    counts = {
+        (algo, env_id): len(matrix)
+        for env_id, scores in columns.items()
+        for algo, matrix in scores.items()
+        if ESTIMATE_ROW not in algo
+    }
+    tally = Counter(counts.values())
+    usual = max(tally, key=lambda count: (tally[count], count))
     cells = [(algo, env_id) for algo in sort_rows(sorted({algo for algo, _ in counts})) for env_id in columns]
-    listed = ", ".join(f"{row_name(a)} / {env_name(e)} {counts[a, e]}" for a, e in cells if (a, e) in counts)
-    return f"Seeds per cell: {listed}."
+    others = [f"{row_name(a)} / {env_name(e)} {counts[a, e]}" for a, e in cells if counts.get((a, e), usual) != usual]
+    return f"Seeds per cell: {usual}" + (f", except {', '.join(others)}." if others else ".")
 
 
 def estimate_note(estimate: str | None, not_scored: dict[str, list[str]]) -> str:
