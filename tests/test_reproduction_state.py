@@ -124,6 +124,13 @@ def test_sac200_levels_seeds_from_config_and_a_resume_on_another_cpu_kind(result
     assert "(SAC-200's 2 runs are carried over and not counted)" in table
 
 
+def test_a_resume_on_another_model_of_the_same_cpu_kind_keeps_one_letter(results):
+    write_run(results, "sac200", 0, [30.0], resumed_on=["AMD EPYC 9B14", "Intel Xeon", "AMD EPYC 7B13"])
+    write_run(results, "sac200", 1, [50.0], resumed_on=["AMD EPYC 7B13"])
+    table = reproduction_state.state_table(results, last=1)
+    assert "| SAC-200, Racer | 30.0 E+X | 50.0 E | - |" in table
+
+
 def test_an_oracle_level_with_the_blind_sac_has_no_gap_share(tmp_path):
     write_run(tmp_path, "rbf_pearl", 0, [50.0])
     write_run(tmp_path, "blind_sac", 0, [40.0])

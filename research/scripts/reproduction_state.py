@@ -127,14 +127,17 @@ def cpu_letter(name: str | None) -> str:
 
 def run_cpu(run_dir: pathlib.Path, config: dict, noted: dict[str, str]) -> str:
     """The run's CPU letter: its own ``resolved.cpu``, else the one noted for it (both must agree if both
-    exist), joined by ``+`` to those of resumes on other kinds of CPU (``resolved.resumed_on``)."""
+    exist), joined by ``+`` to those of resumes on other kinds of CPU (``resolved.resumed_on``).
+
+    A resume on another model of the same kind (two EPYCs) adds no letter: the letters name kinds, and the
+    45-minute rule is read on runs of the rule's kind alone."""
     resolved = config.get("resolved") or {}
     recorded = resolved.get("cpu")
     key = f"{run_dir.parent.name}/{run_dir.name}"
     if recorded and key in noted and noted[key] != recorded:
         raise PlotError(f"{run_dir} records CPU {recorded!r}, but {NOTED_CPUS_FILE} notes {noted[key]!r} for it.")
     names = [recorded or noted.get(key), *(resolved.get("resumed_on") or [])]
-    return "+".join(cpu_letter(name) for name in names)
+    return "+".join(dict.fromkeys(cpu_letter(name) for name in names))
 
 
 def task_inference(run_dir: pathlib.Path, config: dict) -> TaskInference | None:
