@@ -285,6 +285,8 @@ def resolve_config(
 ENCODER_SHAPING_KEYS = ("latent_dim", "use_next_obs_in_context")
 # policy_kwargs that shape the encoder, with the value that their absence means.
 ENCODER_SHAPING_POLICY_KWARGS = {"encoder_net_arch": None, "context_aggregation": "product"}
+# Hyperparameters that change how the encoder reads its context, with the value that their absence means.
+ENCODER_READING_KEYS = {"normalize_context_rewards": False}
 
 
 def check_encoder_source(
@@ -304,6 +306,9 @@ def check_encoder_source(
     for key, default in ENCODER_SHAPING_POLICY_KWARGS.items():
         ours[key] = hyperparams.get("policy_kwargs", {}).get(key, default)
         theirs[key] = source.hyperparams["policy_kwargs"].get(key, default)
+    for key, default in ENCODER_READING_KEYS.items():
+        ours[key] = hyperparams.get(key, default)
+        theirs[key] = source.hyperparams.get(key, default)
     if plain(ours) != plain(theirs):
         raise ConfigError(
             f"--frozen-encoder: the encoder of {run_dir} has {theirs}, this run's would have {ours}; they must match."

@@ -66,6 +66,32 @@ def test_bad_input_is_refused():
 
 
 # -- PEARL: evaluate_meta, evaluate_meta_estimates, MetaEvalCallback (trained_model: conftest.py) ---------
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"posterior": "prodcut"}, ValueError, r"Unknown posterior \['prodcut'\]; allowed: mean, product"),
+        ({"extra_posteriors": ("mean", "nope")}, ValueError, r"Unknown posterior \['nope'\]"),
+        ({"n_explore_steps": 0}, ValueError, "n_explore_steps must be >= 1: PEARL infers z from them, got 0"),
+        ({"n_eval_episodes": 0}, ValueError, "n_eval_episodes must be >= 1, got 0"),
+        ({"tasks": []}, ValueError, "tasks is empty"),
+        ({"eval_env": "CartPole-v1"}, TaskProtocolError, "does not implement the task protocol"),
+    ],
+)
+def test_the_meta_test_callback_refuses_bad_arguments_when_built(kwargs, error, message):
+    kwargs = dict(kwargs)
+    eval_env = gym.make(kwargs.pop("eval_env", POINT))
+    with pytest.raises(error, match=message):
+        MetaEvalCallback(eval_env, **kwargs)
+
+
+def test_a_meta_test_env_of_other_spaces_is_refused_before_any_step(point_env):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    callback = MetaEvalCallback(gym.make("SocialRL/GazeControl-v0"))
+    with pytest.raises(ValueError, match="Observation spaces do not match"):
+        model.learn(total_timesteps=300, callback=callback)
+    assert model.num_timesteps == 0
+
+
 def test_evaluate_meta_and_callback_write_evaluations(point_env, tmp_path):
     model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
     callback = MetaEvalCallback(

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 from conftest import tiny_pearl_kwargs
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from sb3_pearl import PEARL, TaskProtocolError
@@ -330,3 +331,111 @@ def test_a_reward_decoder_without_its_coefficient_is_an_error(point_env):
     kwargs = tiny_pearl_kwargs(policy_kwargs={"reward_decoder_net_arch": [8]})
     with pytest.raises(ValueError, match="reward_decoder_coef is 0, so the decoder would never train"):
         PEARL("RBFContextPolicy", point_env, **kwargs)
+
+
+def test_a_frozen_encoder_with_a_reward_decoder_is_an_error(point_env):
+    with pytest.raises(ValueError, match=r"freeze_encoder=True with reward_decoder_coef=1\.0"):
+        PEARL("RBFContextPolicy", point_env, freeze_encoder=True, reward_decoder_coef=1.0, **tiny_pearl_kwargs())
+
+
+# -- bad combinations, and arguments of one latent transform given to another -------------------------------
+def test_an_iteration_without_encoder_context_is_an_error(point_env):
+    kwargs = tiny_pearl_kwargs(n_prior_steps=0, n_posterior_steps=0, n_extra_posterior_steps=20)
+    with pytest.raises(ValueError, match="n_prior_steps and n_posterior_steps are both 0"):
+        PEARL("ContextPolicy", point_env, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("policy", "policy_kwargs", "ignored"),
+    [
+        ("ContextPolicy", {"rbf_trainable": False}, "rbf_trainable=False"),
+        ("ContextPolicy", {"latent_transform": "mlp", "rbf_range": [-4.0, 4.0]}, r"rbf_range=\[-4.0, 4.0\]"),
+        ("ContextPolicy", {"transform_units": 5}, "transform_units=5"),
+    ],
+)
+def test_arguments_of_another_latent_transform_are_errors(point_env, policy, policy_kwargs, ignored):
+    with pytest.raises(ValueError, match=f"{ignored} would be ignored by latent_transform"):
+        PEARL(policy, point_env, **tiny_pearl_kwargs(policy_kwargs=policy_kwargs))
+    # Their defaults, and the units of the MLP transform, are fine.
+    PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs={"rbf_trainable": True}))
+    mlp_kwargs = {"latent_transform": "mlp", "transform_units": 5}
+    PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs(policy_kwargs=mlp_kwargs))
+
+
+# -- a collection stopped between steps --------------------------------------------------------------------
+class StopAt(BaseCallback):
+    """Stop training once ``num_timesteps`` reaches ``step``."""
+
+    def __init__(self, step: int):
+        super().__init__()
+        self.step = step
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.step
+
+
+def assert_transitions_follow_the_dynamics(model: PEARL, env: gym.Env) -> None:
+    """Every stored point-robot transition: next observation = observation + clipped action x max_step."""
+    buffer, max_step = model.replay_buffer, env.unwrapped.max_step
+    for task in range(buffer.n_tasks):
+        slots = np.flatnonzero(buffer.is_transition[task])
+        actions = model.policy.unscale_action(buffer.actions[task, slots])
+        expected = buffer.observations[task, slots] + np.clip(actions, -1.0, 1.0) * max_step
+        next_obs = buffer.observations[task, (slots + 1) % buffer.buffer_size]
+        np.testing.assert_allclose(next_obs, expected, atol=1e-5, err_msg=f"task {task}")
+
+
+@pytest.mark.parametrize("stop_at", [7, 175])  # within the initial collection (4 tasks x 40), within a round
+def test_a_stop_mid_collection_leaves_whole_transitions_and_the_next_learn_completes_the_initial_data(
+    point_env, stop_at
+):
+    model = PEARL("ContextPolicy", point_env, **tiny_pearl_kwargs())
+    model.learn(1000, callback=StopAt(stop_at))
+    assert model.num_timesteps == stop_at
+    assert not model.replay_buffer.episode_open.any()
+    assert_transitions_follow_the_dynamics(model, point_env)
+    if stop_at < 160:
+        stopped = stop_at - 1  # the stopping step is not stored
+        assert model.initial_steps_missing().tolist() == [40 - stopped, 40, 40, 40]
+    model.learn(200, reset_num_timesteps=False)
+    assert model.initial_steps_missing().tolist() == [0, 0, 0, 0]
+    assert (model.replay_buffer.sizes() >= 40).all()
+    assert_transitions_follow_the_dynamics(model, point_env)
+
+
+# -- the frozen encoder's reward scale ---------------------------------------------------------------------
+def test_a_copied_encoder_keeps_its_reward_scale_and_a_frozen_one_keeps_it_while_training(point_env):
+    source = PEARL("ContextPolicy", point_env, normalize_context_rewards=True, **tiny_pearl_kwargs(seed=1))
+    source.learn(total_timesteps=300)
+    assert source.context_reward_scale != 1.0
+    model = PEARL(
+        "ContextPolicy", point_env, normalize_context_rewards=True, freeze_encoder=True, **tiny_pearl_kwargs(seed=2)
+    )
+    model.load_encoder(source)
+    assert model.context_reward_scale == source.context_reward_scale == model.encoder.reward_scale
+    context = source.replay_buffer.sample_context(np.arange(2), 6)
+    th.testing.assert_close(model.encoder.posterior(context), source.encoder.posterior(context))
+    model.learn(total_timesteps=300)
+    assert model.encoder.reward_scale == source.context_reward_scale
+    unnormalised = PEARL("ContextPolicy", point_env, freeze_encoder=True, **tiny_pearl_kwargs())
+    with pytest.raises(ValueError, match="normalize_context_rewards=True, this model False"):
+        unnormalised.load_encoder(source)
+
+
+# -- what callbacks see in a wave of fewer tasks than envs -------------------------------------------------
+def test_callbacks_see_the_active_tasks_steps_only():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    class Widths(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.widths = set()
+
+        def _on_step(self) -> bool:
+            self.widths.add((len(self.locals["dones"]), len(self.locals["infos"]), len(self.locals["rewards"])))
+            return True
+
+    env = make_vec_env("SocialRL/PointRobot-v0", n_envs=3)  # 4 tasks: initial waves of 3 and 1, rounds of 2
+    widths = Widths()
+    PEARL("ContextPolicy", env, **tiny_pearl_kwargs()).learn(240, callback=widths)
+    assert widths.widths == {(3, 3, 3), (1, 1, 1), (2, 2, 2)}

@@ -105,6 +105,7 @@ def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
         ("sac200", [], "trains a PEARL variant"),
         ("rbf_pearl", ["latent_dim:3"], "they must match"),
         ("rbf_pearl", ["policy_kwargs.context_aggregation:mean_pool"], "they must match"),
+        ("rbf_pearl", ["normalize_context_rewards:true"], "they must match"),
         ("rbf_pearl", ["unfinished"], "has no model.zip yet"),
     ],
 )

@@ -14,10 +14,12 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback
 from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.common.atomic_files import savez_atomically
 from sb3_pearl.common.evaluation import POLICY, SUCCESS_SUFFIX, Scores, success_key
+from sb3_pearl.common.tasks import check_task_protocol
 
 
 class IterationCallback(BaseCallback):
@@ -240,6 +242,13 @@ class MetaTestCallback(IterationCallback):
         super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq must be >= 1 (iterations), got {eval_freq}.")
+        if n_explore_steps < 0:
+            raise ValueError(f"n_explore_steps must be >= 0, got {n_explore_steps}.")
+        if n_eval_episodes < 1:
+            raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
+        if tasks is not None and len(tasks) == 0:
+            raise ValueError("tasks is empty: a meta-test needs at least one task (None: the model's test_tasks).")
+        check_task_protocol(eval_env)
         self.eval_env = eval_env
         self.eval_freq = eval_freq
         self.n_explore_steps = n_explore_steps
@@ -248,6 +257,10 @@ class MetaTestCallback(IterationCallback):
         self.log_path = log_path
         self.seed = seed
         self.evaluations = EvaluationLog()
+
+    def _init_callback(self) -> None:
+        """At the start of ``learn()``, before any collection: the eval env must have the model's spaces."""
+        check_for_correct_spaces(self.eval_env, self.model.observation_space, self.model.action_space)
 
     def _on_iteration_end(self) -> bool:
         iteration = self.model.n_iterations

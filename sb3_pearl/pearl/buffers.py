@@ -158,6 +158,18 @@ class MultiTaskReplayBuffer:
         self.filled[task] = min(capacity, self.filled[task] + advance)
         self.episode_open[task] = not episode_end
 
+    def end_episode(self, task: int) -> None:
+        """Close the task's open episode after its last stored transition, if one is open: its next
+        observation keeps its slot, and the next :meth:`add` starts a new episode. For a collection that
+        stops between steps (a callback's stop, an interrupt), so that the next episode's first transition
+        does not take the stopped episode's last observation as its own."""
+        if not self.episode_open[task]:
+            return
+        self.pos[task] = (self.pos[task] + 1) % self.buffer_size
+        self.filled[task] = min(self.buffer_size, self.filled[task] + 1)
+        self.slots_since_round_start[task] += 1
+        self.episode_open[task] = False
+
     # -- sampling ---------------------------------------------------------------------------------------
     def _gather(self, array: np.ndarray, tasks: np.ndarray, slots: np.ndarray) -> th.Tensor:
         flat = array.reshape(self.n_tasks * self.buffer_size, *array.shape[2:])

@@ -63,10 +63,12 @@ COMBINED_ARGUMENTS = (
     "n_prior_steps",
     "n_posterior_steps",
     "n_extra_posterior_steps",
+    "freeze_encoder",
+    "reward_decoder_coef",
 )
 
 
-def check_argument_combination(values: dict[str, int]) -> None:
+def check_argument_combination(values: dict[str, Any]) -> None:
     """Refuse PEARL arguments that are valid one by one but not together (``values``: COMBINED_ARGUMENTS).
 
     The constructor calls it, and so does :meth:`PEARL.load` on the saved settings with its keyword arguments
@@ -84,6 +86,18 @@ def check_argument_combination(values: dict[str, int]) -> None:
         raise ValueError(
             "An iteration would collect no environment steps (n_tasks_per_iteration times the sum of "
             "n_prior_steps, n_posterior_steps and n_extra_posterior_steps is 0), so learn() could never end."
+        )
+    if values["n_prior_steps"] + values["n_posterior_steps"] == 0:
+        raise ValueError(
+            "n_prior_steps and n_posterior_steps are both 0: every iteration empties the drawn tasks' encoder "
+            "context and collects none, so the next gradient step has no context to infer z from. Give one of "
+            "them >= 1 (the defaults: n_prior_steps=400, n_posterior_steps=0)."
+        )
+    if values["freeze_encoder"] and values["reward_decoder_coef"] > 0:
+        raise ValueError(
+            f"freeze_encoder=True with reward_decoder_coef={values['reward_decoder_coef']}: the reward decoder "
+            "trains with the encoder's optimizer, which a frozen encoder never steps, and its loss cannot reach "
+            "z either; set reward_decoder_coef=0 or train the encoder."
         )
 
 
@@ -146,7 +160,8 @@ class PEARL(OffPolicyAlgorithm):
         ``precision_reason`` says why.
     :param freeze_encoder: if True, the context encoder is not trained (no gradient reaches it): fresh actor
         and critics learn on a fixed task representation, e.g. one copied from another run with
-        :meth:`load_encoder` (the paper's encoder analysis). Default False.
+        :meth:`load_encoder` (the paper's encoder analysis), which it reads at the reward scale it was
+        loaded with; ``reward_decoder_coef`` must then be 0. Default False.
     :param reward_decoder_coef: weight of an auxiliary loss that is not in PEARL or the paper (default 0:
         off): a reward decoder predicts each RL-batch transition's reward from (s, a[, s']) and the
         task's reparameterised z, and its mean squared error (rewards times ``context_reward_scale``)
@@ -364,8 +379,9 @@ class PEARL(OffPolicyAlgorithm):
         self.encoder.set_reward_scale(self.context_reward_scale)
 
     def _update_context_reward_scale(self) -> None:
-        """``normalize_context_rewards``: the encoder's reward factor from every reward collected so far."""
-        if not self.normalize_context_rewards:
+        """``normalize_context_rewards``: the encoder's reward factor from every reward collected so far (not
+        with ``freeze_encoder``: a frozen encoder keeps the scale it was trained or loaded with)."""
+        if not self.normalize_context_rewards or self.freeze_encoder:
             return
         stored = self.replay_buffer.rewards[self.replay_buffer.is_transition]
         std = float(stored.std()) if stored.size > 1 else 0.0
@@ -396,7 +412,19 @@ class PEARL(OffPolicyAlgorithm):
     ) -> bool:
         """Run ``n_steps`` on each of the distinct training tasks ``task_indices`` side by side, task ``j`` in
         sub-env ``j`` with a z of its own (one policy forward per step for all of them); sub-envs beyond
-        the tasks step too, and their data is dropped. Returns False if a callback asked to stop."""
+        the tasks step too, and their data is dropped (callbacks see the active tasks' ``rewards``, ``dones``
+        and ``infos`` only). Returns False if a callback asked to stop; a stop or an exception between steps
+        closes the tasks' open episodes in the buffer (:meth:`MultiTaskReplayBuffer.end_episode`)."""
+        try:
+            return self._collect_steps(callback, task_indices, n_steps, use_posterior, to_encoder)
+        finally:
+            for task_index in task_indices:
+                self.replay_buffer.end_episode(int(task_index))
+
+    def _collect_steps(
+        self, callback: BaseCallback, task_indices: np.ndarray, n_steps: int, use_posterior: bool, to_encoder: bool
+    ) -> bool:
+        """The step loop of :meth:`_collect`."""
         assert self.env is not None
         n_active = len(task_indices)
         for env_index, task_index in enumerate(task_indices):
@@ -411,13 +439,14 @@ class PEARL(OffPolicyAlgorithm):
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.device)
                 scaled_action = self.actor(self.policy.flatten_obs(obs_tensor), z).cpu().numpy()
-            new_obs, rewards, dones, infos = self.env.step(self.policy.unscale_action(scaled_action))
-            self._check_step(rewards[:n_active], new_obs[:n_active], dones[:n_active], infos, tasks)
+            new_obs, all_rewards, all_dones, all_infos = self.env.step(self.policy.unscale_action(scaled_action))
+            rewards, dones, infos = all_rewards[:n_active], all_dones[:n_active], all_infos[:n_active]
+            self._check_step(rewards, new_obs[:n_active], dones, infos, tasks)
             self.num_timesteps += n_active
             callback.update_locals(locals())
             if not callback.on_step():
                 return False
-            self._update_info_buffer(infos[:n_active], dones[:n_active])
+            self._update_info_buffer(infos, dones)
             run_ends = step == n_steps - 1
             for env_index, task_index in enumerate(task_indices):
                 done = bool(dones[env_index])
@@ -433,7 +462,7 @@ class PEARL(OffPolicyAlgorithm):
                     to_encoder=to_encoder,
                 )
             obs = new_obs
-            finished = np.flatnonzero(dones[:n_active])
+            finished = np.flatnonzero(dones)
             if finished.size:
                 self._episode_num += finished.size
                 z[th.as_tensor(finished, device=self.device)] = self._draw_z(task_indices[finished], use_posterior)
@@ -469,18 +498,29 @@ class PEARL(OffPolicyAlgorithm):
         return True
 
     # -- meta-training ----------------------------------------------------------------------------------
+    def initial_steps_missing(self) -> np.ndarray:
+        """Per training task, the prior-z steps its initial collection still needs: ``n_initial_steps``
+        for a task without data (all at first, or after loading a model without its replay buffer), the
+        rest for one whose initial collection was stopped part-way, 0 once it is complete. A task whose ring
+        has wrapped is past its initial collection (a round never wraps its own ring)."""
+        stored = self.replay_buffer.sizes()
+        started_only = (self.replay_buffer.filled < self.replay_buffer.buffer_size) & (stored < self.n_initial_steps)
+        return np.where(started_only, self.n_initial_steps - stored, 0)
+
     def check_learn_budget(self, total_timesteps: int) -> None:
         """Raise a ValueError if training until ``total_timesteps`` steps (counted from zero, as
         :meth:`learn` counts them) would end within the initial collection of the training tasks that have
-        no data yet, before any gradient step; train.py calls it before a run folder exists."""
-        empty_tasks = int(np.count_nonzero(self.replay_buffer.sizes() == 0))
-        initial_steps = empty_tasks * self.n_initial_steps
+        not completed it (:meth:`initial_steps_missing`), before any gradient step; train.py calls it
+        before a run folder exists."""
+        missing = self.initial_steps_missing()
+        short_tasks = int(np.count_nonzero(missing))
+        initial_steps = int(missing.sum())
         if self.num_timesteps + initial_steps >= total_timesteps:
             needed = initial_steps + self.steps_per_iteration
             raise ValueError(
                 f"learn({total_timesteps - self.num_timesteps}) would end within the initial collection "
-                f"({initial_steps} steps: n_initial_steps={self.n_initial_steps} on {empty_tasks} training "
-                f"tasks without data), before any gradient step. Ask for at least {needed} steps (the initial "
+                f"({initial_steps} steps: n_initial_steps={self.n_initial_steps} on {short_tasks} training "
+                f"tasks without all of it), before any gradient step. Ask for at least {needed} steps (the initial "
                 f"collection and one iteration of {self.steps_per_iteration}), or lower n_initial_steps or "
                 "n_train_tasks."
             )
@@ -497,7 +537,8 @@ class PEARL(OffPolicyAlgorithm):
         """Meta-train until ``total_timesteps`` environment steps have been collected.
 
         Training tasks without data (all of them at first, or after loading a model without its replay
-        buffer) first collect ``n_initial_steps`` each; then iterations run until the step budget is
+        buffer) first collect ``n_initial_steps`` each, and a task whose initial collection a callback
+        stopped collects the rest (:meth:`initial_steps_missing`); then iterations run until the step budget is
         reached, each one finished whole. ``log_interval`` counts iterations. With a VecEnv of several
         envs, up to ``num_envs`` distinct tasks collect side by side (:func:`task_waves`).
 
@@ -512,16 +553,22 @@ class PEARL(OffPolicyAlgorithm):
         )
         assert self.env is not None, "Set an environment (model.set_env) before calling learn()."
         self.check_learn_budget(total_timesteps)
-        empty_tasks = np.flatnonzero(self.replay_buffer.sizes() == 0)
+        missing = self.initial_steps_missing()
         callback.on_training_start(locals(), globals())
         width = self.env.num_envs
         clock = PhaseClock()
         keep_going = True
         with clock.phase("collect"):
-            for wave in task_waves(empty_tasks, width):
-                for task_index in wave:
-                    self.replay_buffer.start_encoder_round(int(task_index))
-                keep_going = self._collect(callback, wave, self.n_initial_steps, False, True)
+            # Tasks short by the same number of steps collect side by side; a task with part of its
+            # initial collection goes on with the same encoder round.
+            for n_steps in sorted(set(missing[missing > 0].tolist()), reverse=True):
+                for wave in task_waves(np.flatnonzero(missing == n_steps), width):
+                    for task_index in wave:
+                        if self.replay_buffer.sizes()[task_index] == 0:
+                            self.replay_buffer.start_encoder_round(int(task_index))
+                    keep_going = self._collect(callback, wave, int(n_steps), False, True)
+                    if not keep_going:
+                        break
                 if not keep_going:
                     break
         while keep_going and self.num_timesteps < total_timesteps:
@@ -894,11 +941,21 @@ class PEARL(OffPolicyAlgorithm):
         return self.actor.action_log_prob(obs, z, deterministic=deterministic, noise=noise)[0]
 
     def load_encoder(self, source: PEARL | str | pathlib.Path) -> None:
-        """Copy the context encoder of another PEARL model (or of the model saved at ``source``) into this one.
+        """Copy the context encoder of another PEARL model (or of the model saved at ``source``) into this one,
+        with the reward scale it reads its context with (``context_reward_scale``, under
+        ``normalize_context_rewards``).
 
-        :raises ValueError: if the encoders differ in shape (context dimension, layers, latent dimension).
+        :raises ValueError: if the encoders differ in shape (context dimension, layers, latent dimension), or
+            one model normalises its context rewards and the other does not.
         """
-        encoder = (source if isinstance(source, PEARL) else PEARL.load(source, device=self.device)).encoder
+        model = source if isinstance(source, PEARL) else PEARL.load(source, device=self.device)
+        if model.normalize_context_rewards != self.normalize_context_rewards:
+            raise ValueError(
+                f"The source has normalize_context_rewards={model.normalize_context_rewards}, this model "
+                f"{self.normalize_context_rewards}: a copied encoder reads its context rewards at the scale it "
+                "was trained with, so both must normalise them or neither."
+            )
+        encoder = model.encoder
         ours, theirs = self.encoder.state_dict(), encoder.state_dict()
         shapes = {name: tuple(value.shape) for name, value in ours.items()}
         their_shapes = {name: tuple(value.shape) for name, value in theirs.items()}
@@ -909,6 +966,8 @@ class PEARL(OffPolicyAlgorithm):
                 "and latent_dim must match."
             )
         self.encoder.load_state_dict(theirs)
+        self.context_reward_scale = model.context_reward_scale
+        self.encoder.set_reward_scale(self.context_reward_scale)
 
     # -- saving -----------------------------------------------------------------------------------------
     def save(

@@ -173,6 +173,28 @@ def transform_units_of(transform_units: int, n_rbf: int | None) -> int:
     return n_rbf
 
 
+def check_transform_arguments(
+    latent_transform: str, transform_units: int, rbf_trainable: bool, rbf_range: tuple[float, float]
+) -> None:
+    """Refuse the arguments of one latent transform given to another, which would build without them: the
+    RBF layer's ``rbf_trainable`` and ``rbf_range`` away from their defaults for ``"mlp"`` or ``"identity"``,
+    and ``transform_units`` other than its default for ``"identity"`` (which has no units)."""
+    unused = []
+    if latent_transform != "rbf":
+        if rbf_trainable is not True:
+            unused.append(f"rbf_trainable={rbf_trainable!r}")
+        if tuple(float(bound) for bound in rbf_range) != DEFAULT_RBF_RANGE:
+            unused.append(f"rbf_range={list(rbf_range)!r}")
+    if latent_transform == "identity" and transform_units != DEFAULT_TRANSFORM_UNITS:
+        unused.append(f"transform_units={transform_units!r}")
+    if unused:
+        raise ValueError(
+            f"policy_kwargs: {', '.join(unused)} would be ignored by latent_transform={latent_transform!r}; "
+            "rbf_trainable and rbf_range shape the 'rbf' transform only (RBFContextPolicy), transform_units "
+            "the 'rbf' and 'mlp' ones. Leave them out or choose the transform they belong to."
+        )
+
+
 class ContextPolicy(BasePolicy):
     """PEARL's policy: context encoder, task-conditioned actor, twin critics and their targets.
 
@@ -255,6 +277,7 @@ class ContextPolicy(BasePolicy):
             source="policy_kwargs",
         )
         transform_units = transform_units_of(transform_units, n_rbf)
+        check_transform_arguments(latent_transform, transform_units, rbf_trainable, rbf_range)
         self.latent_dim = latent_dim
         self.context_dim = context_dim
         self.net_arch = list(DEFAULT_NET_ARCH if net_arch is None else net_arch)
