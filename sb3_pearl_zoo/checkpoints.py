@@ -2,11 +2,12 @@
 
 A PEARL checkpoint is taken at the end of an iteration (after its evaluation and its log row), where no
 episode is in flight: every collection round resets the env. (The multi-task SACs checkpoint at an
-episode end, RL2 at a rollout end; SB3 resets their env when learning restarts, so their resumed runs
-continue from the checkpoint without being step-for-step the uninterrupted run.) It holds the model zip
+episode end, RL2 at a rollout start, after the previous rollout's update; SB3 resets their env when
+learning restarts, so their resumed runs continue from the checkpoint without being step-for-step the
+uninterrupted run.) It holds the model zip
 (networks, optimizers, counters such as ``num_timesteps``, ``n_iterations`` and ``_n_updates``), the
 replay buffer and the states of every random generator that training draws from (Python, NumPy's global
-generator, torch, the training env's ``np_random``), all as data: the buffer as ``.npz`` arrays, the
+generator, torch, the training env's ``np_random``, RL2's task draws), all as data: the buffer as ``.npz`` arrays, the
 random states as JSON, so that resuming unpickles nothing. Restoring the generators after ``learn()``'s own
 setup makes a resumed run take the same steps as an uninterrupted one. Writes go to a temporary folder
 that replaces the previous checkpoint only when complete, so a kill during the write leaves the previous
@@ -40,17 +41,32 @@ BUFFER_FILE = "replay_buffer.npz"  # arrays only (safe_storage.save_buffer): loa
 RNG_FILE = "rng_states.json"
 
 
+# Generators that wrappers keep besides the env's own ``np_random``: RL2's trial wrapper draws each trial's
+# task with ``task_rng`` (sb3_pearl.rl2.trial).
+WRAPPER_GENERATORS = ("task_rng",)
+
+
+def wrapper_generators(env: VecEnv, name: str) -> list[np.random.Generator] | None:
+    """Each sub-env's generator ``name`` (found through its wrappers), or None where the envs have none."""
+    return env.get_attr(name) if env.has_attr(name) else None
+
+
 def capture_rng_states(env: VecEnv | None) -> dict[str, Any]:
-    """The states of Python's, NumPy's and torch's global generators and of each sub-env's ``np_random``."""
+    """The states of Python's, NumPy's and torch's global generators, of each sub-env's ``np_random`` and
+    of the wrappers' generators (:data:`WRAPPER_GENERATORS`)."""
     states: dict[str, Any] = {
         "python": random.getstate(),
         "numpy": np.random.get_state(),
         "torch": th.get_rng_state(),
         "cuda": th.cuda.get_rng_state_all() if th.cuda.is_available() else None,
         "envs": None,
+        "wrappers": {},
     }
     if env is not None:
         states["envs"] = [generator.bit_generator.state for generator in env.get_attr("np_random")]
+        for name in WRAPPER_GENERATORS:
+            if (generators := wrapper_generators(env, name)) is not None:
+                states["wrappers"][name] = [generator.bit_generator.state for generator in generators]
     return states
 
 
@@ -65,6 +81,10 @@ def restore_rng_states(states: dict[str, Any], env: VecEnv | None) -> None:
         for index, state in enumerate(states["envs"]):
             generator = env.get_attr("np_random", indices=[index])[0]
             generator.bit_generator.state = state
+    if env is not None:
+        for name, generator_states in states.get("wrappers", {}).items():
+            for index, state in enumerate(generator_states):
+                env.get_attr(name, indices=[index])[0].bit_generator.state = state
 
 
 def save_checkpoint(model: BaseAlgorithm, folder: str | pathlib.Path, run_files: Sequence[pathlib.Path] = ()) -> None:
@@ -159,10 +179,13 @@ class ResumableCheckpointCallback(IterationCallback):
 
 class StepCheckpointCallback(ResumableCheckpointCallback):
     """Checkpoint once every ``save_freq`` environment steps (0: never), at the first safe point after
-    them: an episode end (``at="episode_end"``, off-policy SB3 algorithms) or a rollout end
-    (``at="rollout_end"``, on-policy ones, whose rollout would otherwise be lost)."""
+    them: an episode end (``at="episode_end"``, off-policy SB3 algorithms) or a rollout start
+    (``at="rollout_start"``, on-policy ones: SB3 trains on a rollout after its ``on_rollout_end``, so only
+    at the next rollout's start do the weights hold every collected rollout; a checkpoint at the rollout's
+    end would keep the weights from before its update, and a resume would lose the update, since the
+    rollout buffer is not saved)."""
 
-    SAFE_POINTS = ("episode_end", "rollout_end")
+    SAFE_POINTS = ("episode_end", "rollout_start")
 
     def __init__(
         self,
@@ -196,8 +219,8 @@ class StepCheckpointCallback(ResumableCheckpointCallback):
             self._save_if_due()
         return True
 
-    def _on_rollout_end(self) -> None:
-        if self.at == "rollout_end":
+    def _on_rollout_start(self) -> None:
+        if self.at == "rollout_start":
             self._save_if_due()
 
     def _on_iteration_logged(self) -> None:

@@ -3,8 +3,8 @@
 Meta-tests run every ``eval_freq`` environment steps on the model's test tasks with
 :func:`~sb3_pearl.rl2.rl2.evaluate_rl2` (exploration trial, then one deterministic episode from the
 start state of PEARL's meta-test) into ``evaluations.npz``. Checkpoints (model and random states; an
-on-policy model has no replay buffer) are taken at the first rollout end after every ``save_freq``
-steps; a resumed run starts a fresh trial there.
+on-policy model has no replay buffer) are taken at the first rollout start after every ``save_freq``
+steps, where the previous rollout's update is in the weights; a resumed run starts a fresh trial there.
 """
 
 from __future__ import annotations
@@ -29,5 +29,5 @@ def train_rl2(job: TrainingJob) -> RL2:
         label="meta_return",
         verbose=job.verbose,
     )
-    model = train_sb3_model(job, lambda: job.build(RL2, make_env()), evaluation, checkpoint_at="rollout_end")
+    model = train_sb3_model(job, lambda: job.build(RL2, make_env()), evaluation, checkpoint_at="rollout_start")
     return model  # type: ignore[return-value]

@@ -79,6 +79,21 @@ def task_seed(seed: int, task_index: int) -> int:
     return int(np.random.SeedSequence([seed, task_index]).generate_state(1)[0])
 
 
+class SeededEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` whose every evaluation starts from ``reset(seed=eval_seed)``: a VecEnv keeps a
+    seed for its next reset only, so seeding the eval env once would start only the first evaluation
+    from the meta-test's state."""
+
+    def __init__(self, eval_env: DummyVecEnv, eval_seed: int, **kwargs: Any):
+        super().__init__(eval_env, **kwargs)
+        self.eval_seed = eval_seed
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.eval_env.seed(self.eval_seed)
+        return super()._on_step()
+
+
 def train_on_task(
     job: TrainingJob, task: Any, task_index: int, sac_kwargs: dict[str, Any], task_dir: pathlib.Path
 ) -> dict[str, np.ndarray]:
@@ -94,9 +109,13 @@ def train_on_task(
         returns, lengths = evaluate_on_tasks(model, eval_env, [task], seed=job.eval_seed + task_index)
         result = {"timesteps": np.array([n_timesteps]), "returns": returns, "lengths": lengths}
     else:
-        eval_env.seed(job.eval_seed + task_index)
-        evaluation = EvalCallback(
-            eval_env, n_eval_episodes=1, eval_freq=job.config.eval_freq, log_path=str(task_dir), verbose=0
+        evaluation = SeededEvalCallback(
+            eval_env,
+            job.eval_seed + task_index,
+            n_eval_episodes=1,
+            eval_freq=job.config.eval_freq,
+            log_path=str(task_dir),
+            verbose=0,
         )
         model.learn(n_timesteps, callback=[NonFiniteGuardCallback(), evaluation, *callbacks], progress_bar=progress)
         result = {

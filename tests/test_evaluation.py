@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from conftest import tiny_pearl_kwargs, tiny_rl2
+from conftest import tiny_maml_kwargs, tiny_pearl_kwargs, tiny_rl2
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -15,7 +15,7 @@ import envs  # noqa: F401
 from sb3_pearl import PEARL, MetaEvalCallback, evaluate_meta
 from sb3_pearl.common.evaluation import POLICY, meta_test
 from sb3_pearl.common.tasks import TaskProtocolError
-from sb3_pearl.maml_ppo import MAMLEvalCallback, evaluate_maml
+from sb3_pearl.maml_ppo import MAMLPPO, MAMLEvalCallback, evaluate_maml
 from sb3_pearl.rl2 import evaluate_rl2
 
 POINT = "SocialRL/PointRobot-v0"
@@ -63,6 +63,15 @@ def test_bad_input_is_refused():
         meta_test(vec_env(1), tasks, recording_wave([]), n_eval_episodes=0)
     with pytest.raises(TaskProtocolError, match="does not implement the task protocol"):
         meta_test(gym.make("Pendulum-v1"), tasks, recording_wave([]))
+    with pytest.raises(ValueError, match="tasks is empty: a meta-test needs at least one task"):
+        meta_test(vec_env(1), [], recording_wave([]))
+
+
+def test_a_meta_test_callback_without_tasks_is_refused_when_training_starts(point_env):
+    model = MAMLPPO("MlpPolicy", point_env, **tiny_maml_kwargs(n_test_tasks=0))
+    with pytest.raises(ValueError, match=r"The model has no test tasks \(n_test_tasks=0\)"):
+        model.learn(total_timesteps=200, callback=MAMLEvalCallback(gym.make(POINT), n_explore_steps=30))
+    assert model.num_timesteps == 0
 
 
 # -- PEARL: evaluate_meta, evaluate_meta_estimates, MetaEvalCallback (trained_model: conftest.py) ---------

@@ -35,8 +35,9 @@ def test_a_trial_is_exploration_then_one_episode_with_feedback_in_the_observatio
         np.testing.assert_array_equal(observation[2:4], action)
         assert observation[4] == pytest.approx(reward)
         done, step = terminated or truncated, step + 1
-    # 30 exploration steps (an inner episode ends at step 20, the second is cut at 30), then one episode.
-    assert step == 30 + EPISODE and truncated
+    # 30 exploration steps (an inner episode ends at step 20, the second is cut at 30), then one episode,
+    # whose time-limit end ends the trial as a termination: nothing is bootstrapped past a trial.
+    assert step == 30 + EPISODE and terminated and not truncated
     assert phases == [EXPLORE] * 30 + [EVALUATE] * EPISODE
     assert [i + 1 for i, end in enumerate(ends) if end] == [20, 30, 50]
     assert info["evaluation_length"] == EPISODE and info["evaluation_return"] == pytest.approx(sum(rewards[30:]))

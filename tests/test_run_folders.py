@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import multiprocessing
 import os
 import pathlib
@@ -388,14 +389,47 @@ def test_maml_ppo_resumes_where_the_killed_run_stopped(tmp_path):
 def test_rl2_resumes_from_its_last_checkpoint(tmp_path):
     config = tiny_config("rl2", save_freq=40)
 
+    class RecordStart(BaseCallback):
+        """Keeps the weights and the trial wrapper's task generator as training starts."""
+
+        def _on_training_start(self) -> None:
+            self.weights = {name: value.clone() for name, value in self.model.policy.state_dict().items()}
+            self.task_rng_state = self.training_env.get_attr("task_rng")[0].bit_generator.state
+
+        def _on_step(self) -> bool:
+            return True
+
+    start = RecordStart()
     with pytest.raises(KeyboardInterrupt):
-        run(config, tmp_path, verbose=0, callbacks=[CrashAfterSteps(60)])
+        run(config, tmp_path, verbose=0, callbacks=[start, CrashAfterSteps(60)])
     killed = tmp_path / "rl2" / "SocialRL-PointRobot-v0_1"
-    assert RL2.load(killed / "checkpoint" / "model.zip").num_timesteps == 40  # the first rollout's end
+    checkpoint = RL2.load(killed / "checkpoint" / "model.zip")
+    # At the second rollout's start: the first rollout (40 steps) and its update are in it.
+    assert checkpoint.num_timesteps == 40
+    assert any(not th.equal(value, start.weights[name]) for name, value in checkpoint.policy.state_dict().items())
+    # The trial wrapper's task draws are saved with the other generators, as they were after the rollout.
+    rng_states = json.loads((killed / "checkpoint" / "rng_states.json").read_text())
+    assert len(rng_states["wrappers"]["task_rng"]) == 1
+    assert rng_states["wrappers"]["task_rng"][0] != start.task_rng_state
     resume(killed, verbose=0)
     assert RL2.load(killed / "model.zip").num_timesteps == 80
     with np.load(killed / "evaluations.npz") as evaluations:
         assert list(evaluations["timesteps"]) == [40, 80]
+
+
+def test_a_wrappers_task_generator_is_captured_and_restored_through_json():
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_pearl.common.safe_storage import rng_states_from_plain, rng_states_to_plain
+    from sb3_pearl.rl2.trial import RL2TrialWrapper
+    from sb3_pearl_zoo.checkpoints import capture_rng_states, restore_rng_states
+
+    env = DummyVecEnv([lambda: RL2TrialWrapper(gym.make("SocialRL/PointRobot-v0"), 5, tasks=[0, 1, 2], seed=3)])
+    plain = json.loads(json.dumps(rng_states_to_plain(capture_rng_states(env))))
+    first_draws = env.get_attr("task_rng")[0].integers(1000, size=5)
+    restore_rng_states(rng_states_from_plain(plain), env)
+    np.testing.assert_array_equal(env.get_attr("task_rng")[0].integers(1000, size=5), first_draws)
 
 
 def test_resume_of_sac_baselines_skips_finished_tasks(tmp_path):
@@ -473,3 +507,30 @@ def test_a_restart_from_the_beginning_on_another_cpu_is_that_cpu_s_run(tmp_path,
         resolved = yaml.safe_load((run_dir / "config.yml").read_text())["resolved"]
         assert resolved["cpu"] == "Other CPU" and "resumed_on" not in resolved, algo
         monkeypatch.undo()
+
+
+def test_every_evaluation_of_the_long_sac_baseline_starts_from_the_meta_tests_state(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_pearl_zoo.sac_baselines import SeededEvalCallback
+
+    starts = []
+
+    class RecordResets(gym.Wrapper):
+        def reset(self, **kwargs):
+            observation, info = self.env.reset(**kwargs)
+            starts.append(observation.copy())
+            return observation, info
+
+    eval_env = DummyVecEnv([lambda: RecordResets(gym.make("SocialRL/PointRobot-v0"))])
+    model = SAC("MlpPolicy", gym.make("SocialRL/PointRobot-v0"), learning_starts=10, seed=0)
+    evaluation = SeededEvalCallback(
+        eval_env, eval_seed=7, n_eval_episodes=1, eval_freq=20, log_path=str(tmp_path), verbose=0
+    )
+    model.learn(60, callback=evaluation)
+    expected = gym.make("SocialRL/PointRobot-v0").reset(seed=7)[0]
+    assert len(evaluation.evaluations_results) == 3 and len(starts) == 6
+    # Each evaluation's first reset (the DummyVecEnv also resets after the episode ends: not an evaluation).
+    for start in starts[::2]:
+        np.testing.assert_array_equal(start, expected)

@@ -259,8 +259,14 @@ class MetaTestCallback(IterationCallback):
         self.evaluations = EvaluationLog()
 
     def _init_callback(self) -> None:
-        """At the start of ``learn()``, before any collection: the eval env must have the model's spaces."""
+        """At the start of ``learn()``, before any collection: the eval env must have the model's spaces,
+        and there must be tasks to meta-test."""
         check_for_correct_spaces(self.eval_env, self.model.observation_space, self.model.action_space)
+        if self.tasks is None and len(self.model.test_tasks) == 0:
+            raise ValueError(
+                "The model has no test tasks (n_test_tasks=0) and the callback was given none: pass tasks= "
+                "or build the model with n_test_tasks >= 1."
+            )
 
     def _on_iteration_end(self) -> bool:
         iteration = self.model.n_iterations

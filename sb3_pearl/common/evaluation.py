@@ -96,6 +96,8 @@ def meta_test(
     """
     if n_eval_episodes < 1:
         raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
+    if len(tasks) == 0:
+        raise ValueError("tasks is empty: a meta-test needs at least one task (e.g. model.test_tasks).")
     vec_env = as_monitored_vec_env(env)
     check_task_protocol(vec_env)
     width = vec_env.num_envs

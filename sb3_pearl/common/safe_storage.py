@@ -132,6 +132,7 @@ def rng_states_to_plain(states: dict[str, Any]) -> dict[str, Any]:
         "torch": torch_state,
         "cuda": cuda,
         "envs": to_plain(states["envs"]),
+        "wrappers": to_plain(states.get("wrappers", {})),
     }
 
 
@@ -145,6 +146,7 @@ def rng_states_from_plain(data: dict[str, Any]) -> dict[str, Any]:
         "torch": th.tensor(data["torch"], dtype=th.uint8),
         "cuda": None if data["cuda"] is None else [th.tensor(state, dtype=th.uint8) for state in data["cuda"]],
         "envs": from_plain(data["envs"]),
+        "wrappers": from_plain(data.get("wrappers", {})),  # absent from checkpoints before RL2's task draws
     }
 
 

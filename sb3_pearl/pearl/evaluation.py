@@ -71,8 +71,6 @@ def evaluate_meta_estimates(
     (:meth:`sb3_pearl.PEARL.infer_z_estimates`); each estimate's evaluation episodes start from the same
     seeded states, so the estimates are compared on the same exploration data and the same episodes.
     """
-    if len(tasks) == 0:
-        raise ValueError("tasks is empty: a meta-test needs at least one task (e.g. model.test_tasks).")
 
     def evaluate_wave(vec_env: VecEnv, wave_seed: int | None) -> Scores:
         scores: Scores = {}

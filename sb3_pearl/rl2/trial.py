@@ -9,7 +9,11 @@ training and evaluation:
 
 1. **explore**: ``n_explore_steps`` steps; inner episodes that end are reset, and the last one is cut
    after the ``n_explore_steps``-th step (as PEARL's adaptation does);
-2. **evaluate**: one complete inner episode from a fresh reset; when it ends, the trial ends.
+2. **evaluate**: one complete inner episode from a fresh reset; when it ends, the trial ends, as a
+   termination even where the inner episode was truncated by its time limit: the trial is RL2's
+   meta-episode, nothing after it counts, so no value is bootstrapped past it (a truncation would make
+   PPO add the value of a state that, with its "episode just ended" flag, looks like the start of a new
+   inner episode).
 
 The observation is ``[inner observation, previous action, previous reward, inner episode just ended]``
 (zeros for the first step of a trial). With ``tasks`` given, every trial draws one of them uniformly.
@@ -98,7 +102,7 @@ class RL2TrialWrapper(gym.Wrapper):
             self.evaluation_length += 1
             if inner_ended:
                 info.update(evaluation_return=self.evaluation_return, evaluation_length=self.evaluation_length)
-                return self._observe(observation, action, reward, True), reward, terminated, truncated, info
+                return self._observe(observation, action, reward, True), reward, True, False, info
             return self._observe(observation, action, reward, False), reward, False, False, info
         self.explore_steps += 1
         if self.explore_steps >= self.n_explore_steps:
