@@ -72,6 +72,18 @@ def test_an_overflowing_reward_stops_training_at_the_first_non_finite_loss():
         model.learn(480)
 
 
+def test_a_non_finite_outer_loss_stops_maml_ppo_with_its_own_causes(maml_model, monkeypatch):
+    outer_loss = maml_model._outer_loss
+
+    def turns_nan(*args):
+        loss, log_ratio = outer_loss(*args)
+        return loss * float("nan"), log_ratio
+
+    monkeypatch.setattr(maml_model, "_outer_loss", turns_nan)
+    with pytest.raises(NonFiniteError, match=r"The outer loss became non-finite at gradient step 0 .* inner_lr"):
+        maml_model.learn(total_timesteps=1)
+
+
 def test_a_run_that_diverges_keeps_its_last_good_checkpoint_and_writes_no_model(tmp_path):
     config = tiny_config("rbf_pearl", save_freq=1)
     config.env_id = BAD_ENV_ID

@@ -52,6 +52,16 @@ def _first_bad(values: np.ndarray) -> str:
     return f"{flat[index]}" if flat.size == 1 else f"{flat[index]} at index {index}"
 
 
+# What usually makes a loss non-finite, as LossWatch's error says it.
+OFF_POLICY_CAUSES = (
+    "Usual causes: rewards too large for reward_scale (the critic targets overflow), a learning rate too high, "
+    "or non-finite values from the env."
+)
+POLICY_GRADIENT_CAUSES = (
+    "Usual causes: learning_rate or inner_lr too high (the inner step overshoots), or non-finite values from the env."
+)
+
+
 class LossWatch:
     """Tracks, on the device, the first gradient step at which each named loss was non-finite.
 
@@ -59,8 +69,9 @@ class LossWatch:
     reads the result once and raises for the earliest non-finite loss.
     """
 
-    def __init__(self, names: Sequence[str], device: th.device):
+    def __init__(self, names: Sequence[str], device: th.device, causes: str = OFF_POLICY_CAUSES):
         self.names = list(names)
+        self.causes = causes
         self.first_bad = th.full((len(self.names),), -1, dtype=th.long, device=device)
 
     def update(self, step: int, values: Iterable[th.Tensor]) -> None:
@@ -79,9 +90,7 @@ class LossWatch:
             names = found[0] if len(found) == 1 else ", the ".join(found[:-1]) + " and the " + found[-1]
             raise NonFiniteError(
                 f"The {names} became non-finite at gradient step {first_update + step} (timestep {timestep}); "
-                "training stopped, and no model was saved from this iteration on. Usual causes: rewards "
-                "too large for reward_scale (the critic targets overflow), a learning rate too high, or "
-                "non-finite values from the env."
+                f"training stopped, and no model was saved from this iteration on. {self.causes}"
             )
 
 

@@ -41,6 +41,7 @@ from torch import nn
 from torch.func import functional_call, grad, vmap
 
 from sb3_pearl.common.callbacks import iteration_callbacks
+from sb3_pearl.common.guards import POLICY_GRADIENT_CAUSES, LossWatch
 from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
 from sb3_pearl.common.validation import (
     MAML_PPO_RULES,
@@ -427,6 +428,8 @@ class MAMLPPO(BaseAlgorithm):
 
         Every epoch recomputes theta'_i(theta) from the pre-update data, so the gradient reaches theta through
         the inner step; the ratio's denominator is the probability under theta'_i at collection time.
+        A non-finite inner or outer loss raises :class:`~sb3_pearl.common.guards.NonFiniteError` after the
+        epochs, before anything is logged or saved.
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
@@ -443,8 +446,11 @@ class MAMLPPO(BaseAlgorithm):
         mask = post_update.flat(post_update.mask)
         outer_losses, clip_fractions = [], []
         approx_kl = th.zeros(())
-        for _ in range(self.n_outer_epochs):
+        watch = LossWatch(("inner loss", "outer loss"), self.device, POLICY_GRADIENT_CAUSES)
+        first_update = self._n_updates
+        for epoch in range(self.n_outer_epochs):
             loss, log_ratio = self._outer_loss(theta, pre_update, pre_advantages, post_update, post_advantages)
+            watch.update(epoch, (inner_losses.mean(), loss))
             self.policy.optimizer.zero_grad()
             loss.backward()
             self.policy.optimizer.step()
@@ -456,6 +462,7 @@ class MAMLPPO(BaseAlgorithm):
                 clip_fractions.append(((clipped_steps * mask).sum() / mask.sum()).item())
                 # KL(old || new) with the low-variance estimator (r - 1) - log r, as SB3's PPO.
                 approx_kl = (((ratio - 1) - log_ratio) * mask).sum() / mask.sum()
+        watch.check(first_update, self.num_timesteps)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/inner_loss", inner_losses.mean().item())
