@@ -164,7 +164,8 @@ class SocialNavigationConfig:
     :param time_step: seconds per step.
     :param robot_radius: robot radius (m), used to keep it inside the room.
     :param robot_start: the robot's start position.
-    :param robot_start_heading: the robot's start heading (rad).
+    :param robot_start_heading: the robot's start heading (rad; an angle outside [-pi, pi] is taken
+        modulo 2 pi into it, as the dynamics keep the heading).
     :param max_angular_velocity: angular velocity at ``|a| = 1`` (rad/s).
     :param max_linear_velocity: linear velocity at ``|a| = 1`` (m/s).
     :param goal_x_range: x interval of the robot's goals.
@@ -433,6 +434,8 @@ class SocialNavigationEnv(ConvexWeightTasks, gym.Env):
         velocities = np.zeros((self.n_humans, 2)) if human_velocities is None else np.array(human_velocities, float)
         self._robot_position = np.array(robot_position, dtype=np.float64).reshape(2)
         self._robot_heading = float(robot_heading)
+        if not -math.pi <= self._robot_heading <= math.pi:  # the range the dynamics and the observation keep
+            self._robot_heading = (self._robot_heading + math.pi) % (2 * math.pi) - math.pi
         self._robot_velocity = np.zeros(2)  # (linear, angular) of the last action
         self._human_positions = humans
         self._human_velocities = velocities.reshape(self.n_humans, 2)

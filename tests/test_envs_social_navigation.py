@@ -31,6 +31,13 @@ def test_spaces():
     assert env.action_space.shape == (2,)
 
 
+@pytest.mark.parametrize("observation", ["raw", "scaled"])
+def test_a_start_heading_outside_minus_pi_pi_is_the_same_angle_within_it(observation):
+    outside = SocialNavigationEnv(robot_start_heading=1.5 * math.pi, observation=observation).reset(seed=0)[0]
+    inside = SocialNavigationEnv(robot_start_heading=-0.5 * math.pi, observation=observation).reset(seed=0)[0]
+    np.testing.assert_allclose(outside, inside, atol=1e-6)
+
+
 def test_scaled_observation_is_the_raw_one_in_minus_one_one_with_angles_as_cos_sin():
     raw_env, scaled_env = SocialNavigationEnv(), SocialNavigationEnv(observation="scaled")
     assert scaled_env.observation_space.shape == (38,)
