@@ -375,11 +375,18 @@ def require_task_protocol(env_id: str) -> None:
         env.close()
 
 
+# gym.make's own keyword that every env takes in env_kwargs: the time limit of its episodes (steps).
+EPISODE_LENGTH_KEY = "max_episode_steps"
+
+
 def make_checked_env(config: RunConfig) -> gym.Env:
-    """The run's env, or a :class:`ConfigError` naming the ``env_kwargs`` the env refuses."""
+    """The run's env, or a :class:`ConfigError` naming the ``env_kwargs`` the env refuses (its constructor's
+    keywords, and ``max_episode_steps``, gym.make's time limit, an integer >= 1)."""
     allowed = env_arguments(config.env_id)
     if allowed is not None:
-        check_keys(config.env_kwargs, allowed, f"env_kwargs of {config.env_id}")
+        check_keys(config.env_kwargs, [*allowed, EPISODE_LENGTH_KEY], f"env_kwargs of {config.env_id}")
+    if EPISODE_LENGTH_KEY in config.env_kwargs:
+        check_value(f"env_kwargs.{EPISODE_LENGTH_KEY}", config.env_kwargs[EPISODE_LENGTH_KEY], SIZE, ConfigError)
     try:
         return config.make_env()
     except (TypeError, ValueError, AssertionError) as error:

@@ -354,6 +354,17 @@ def test_progress_bar(tmp_path, capsys):
     assert re.search(r"100% .* 480/480", capsys.readouterr().out), "no finished progress bar was drawn"
 
 
+def test_the_episode_length_is_an_env_kwarg_too(capsys):
+    config = resolve_config("sac200", ENV_ID, overrides=parse_overrides([*TINY_SAC, "env_kwargs.max_episode_steps:7"]))
+    env = config.make_env()
+    env.reset(seed=0)
+    lengths = [env.step(env.action_space.sample())[3] for _ in range(7)]
+    assert lengths == [False] * 6 + [True]
+    with pytest.raises(SystemExit):
+        train.main(["--algo", "pearl", "--env", ENV_ID, "-params", "env_kwargs.max_episode_steps:0"])
+    assert "env_kwargs.max_episode_steps must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
 def test_env_kwargs_reach_the_env():
     config = resolve_config("sac200", ENV_ID, overrides=parse_overrides([*TINY_SAC, "env_kwargs:{goal_range: 0.5}"]))
     env = config.make_env()
