@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs import config as checks
 from envs.rendering import Canvas, check_render_mode
 
 
@@ -44,13 +45,10 @@ class PointRobotEnv(gym.Env):
         goal_range: float = 1.0,
         render_mode: str | None = None,
     ):
-        for name, value in (("max_step", max_step), ("start_range", start_range), ("goal_range", goal_range)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value}.")
         check_render_mode(render_mode, self.metadata["render_modes"])
-        self.max_step = float(max_step)
-        self.start_range = float(start_range)
-        self.goal_range = float(goal_range)
+        self.max_step = checks.finite_number("max_step", max_step, 0, low_open=True)
+        self.start_range = checks.finite_number("start_range", start_range, 0, low_open=True)
+        self.goal_range = checks.finite_number("goal_range", goal_range, 0, low_open=True)
         self.render_mode = render_mode
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)

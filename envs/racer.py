@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs import config as checks
 from envs.rendering import Canvas, check_render_mode
 
 MARKERS = ((0.25, 0.75), (0.75, 0.75), (0.5, 0.25))
@@ -99,23 +100,21 @@ class RacerEnv(gym.Env):
         n_heading_rbfs: int = 20,
         render_mode: str | None = None,
     ):
-        for name, value in (("speed", speed), ("turn_rate", turn_rate), ("position_rbf_std", position_rbf_std)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value}.")
-        for name, value in (("max_components", max_components), ("grid_size", grid_size)):
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value}.")
-        if int(n_heading_rbfs) != n_heading_rbfs or n_heading_rbfs < 2:
-            raise ValueError(f"n_heading_rbfs must be an integer >= 2, got {n_heading_rbfs}.")
+        speed = checks.finite_number("speed", speed, 0, low_open=True)
+        turn_rate = checks.finite_number("turn_rate", turn_rate, 0, low_open=True)
+        position_rbf_std = checks.finite_number("position_rbf_std", position_rbf_std, 0, low_open=True)
+        max_components = checks.integer("max_components", max_components)
+        grid_size = checks.integer("grid_size", grid_size)
+        n_heading_rbfs = checks.integer("n_heading_rbfs", n_heading_rbfs, 2)
+        mu_range = checks.interval(
+            "mu_range", mu_range, 0, MAX_TORUS_DISTANCE, why="distances on the unit torus, at most sqrt(1/2)"
+        )
+        sigma_range = checks.interval("sigma_range", sigma_range, 0, low_open=True)
         markers = np.asarray(markers, dtype=np.float64)
         if markers.ndim != 2 or markers.shape[0] < 1 or markers.shape[1] != 2:
             raise ValueError(f"markers must have shape (K, 2) with K >= 1, got shape {markers.shape}.")
         if np.any(markers < 0) or np.any(markers >= 1):
             raise ValueError(f"markers must lie in the unit square [0, 1)^2, got {markers.tolist()}.")
-        if not 0 <= mu_range[0] <= mu_range[1]:
-            raise ValueError(f"mu_range must be (low, high) with 0 <= low <= high, got {mu_range}.")
-        if not 0 < sigma_range[0] <= sigma_range[1]:
-            raise ValueError(f"sigma_range must be (low, high) with 0 < low <= high, got {sigma_range}.")
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.speed = float(speed)
         self.turn_rate = float(turn_rate)

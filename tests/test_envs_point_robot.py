@@ -46,6 +46,9 @@ def test_sample_tasks_is_a_pure_function_of_the_seed():
 def test_bad_arguments_are_errors():
     with pytest.raises(ValueError, match="max_step must be a finite number > 0"):
         PointRobotEnv(max_step=-0.1)
+    for value in (True, "0.1"):
+        with pytest.raises(ValueError, match=f"max_step must be a finite number > 0, got {value!r}"):
+            PointRobotEnv(max_step=value)
     with pytest.raises(ValueError, match="shape \\(2,\\)"):
         PointRobotEnv().set_task(np.zeros(3))
     with pytest.raises(ValueError, match="render_mode"):

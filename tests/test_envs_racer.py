@@ -114,6 +114,10 @@ def test_sampled_tasks_follow_the_paper_ranges():
         ({"mu_range": (0.5, 0.1)}, "mu_range"),
         ({"sigma_range": (0.0, 0.01)}, "sigma_range"),
         ({"n_heading_rbfs": 1}, "n_heading_rbfs"),
+        ({"speed": True}, "speed must be a finite number > 0, got True"),
+        ({"mu_range": [0.5]}, r"mu_range must be finite numbers \(low, high\)"),
+        ({"mu_range": (0.0, 3.0)}, r"low <= high <= 0.707.* \(distances on the unit torus"),
+        ({"sigma_range": (0.001, float("inf"))}, "sigma_range must be finite numbers"),
     ],
 )
 def test_bad_constructor_arguments_raise_clear_errors(kwargs, message):
