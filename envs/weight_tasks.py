@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+# How far from 1 a task's weights may sum (float rounding of a stored or computed task).
+CONVEX_TOLERANCE = 1e-6
+
 
 class ConvexWeightTasks:
     """Mixin: a task is a weight vector over ``task_components``, drawn uniformly on the simplex.
@@ -22,15 +25,18 @@ class ConvexWeightTasks:
         return list(np.random.default_rng(seed).dirichlet(np.ones(len(self.task_components)), size=n))
 
     def set_task(self, task: np.ndarray) -> None:
-        """Set the component weights for the following episodes (they persist across ``reset``)."""
+        """Set the component weights for the following episodes (they persist across ``reset``); a
+        ValueError unless they are convex (the reward is their mix of the components)."""
         try:
             weights = np.asarray(task, dtype=np.float64)
         except (TypeError, ValueError):
             weights = np.full(0, np.nan)
-        if weights.shape != (len(self.task_components),) or not np.all(np.isfinite(weights)):
+        convex = weights.shape == (len(self.task_components),) and bool(np.all(np.isfinite(weights)))
+        convex = convex and bool(np.all(weights >= 0)) and abs(float(weights.sum()) - 1.0) <= CONVEX_TOLERANCE
+        if not convex:
             raise ValueError(
-                f"A {type(self).__name__} task is a finite weight vector of shape ({len(self.task_components)},) "
-                f"for {self.task_components}, got {task!r}."
+                f"A {type(self).__name__} task is a convex weight vector of shape ({len(self.task_components)},) "
+                f"for {self.task_components} (weights >= 0 that sum to 1), got {task!r}."
             )
         self._task = weights.copy()
 

@@ -100,6 +100,12 @@ def test_movement_penalty_is_16_times_the_displacement_and_respects_clipping():
     assert info["reward_components"]["mov"] == -16.0
 
 
+@pytest.mark.parametrize("weights", [[2.0, -1.0, 0.0], [0.5, 0.3, 0.3], [0.5, 0.5]])
+def test_a_linear_task_must_be_convex_weights(weights):
+    with pytest.raises(ValueError, match=r"convex weight vector of shape \(3,\) .* \(weights >= 0 that sum to 1\)"):
+        GazeControlEnv().set_task(np.array(weights))
+
+
 def test_linear_reward_is_the_weighted_sum_of_components():
     env = still_env()
     env.set_task(np.array([0.5, 0.3, 0.2]))
