@@ -289,11 +289,14 @@ return expected over the whole task distribution, a steadier number than the 20-
 - **Gaze control**: a static head about 100 and speaker tracking about 600 are expected. Our static head
   earns about 130 on the 20 tasks (about 150 expected over the task distribution), close to 100; the
   tracker earns about 900, well above 600. Every component matches the specification on hand-built
-  states (tests/test_envs_gaze.py); the gap comes from the visual term: with 2-5 people spread over a
-  1.8-wide band and a 0.4-wide field of view, the tracked face often has a neighbour in view, so about 1.5
-  faces are in view on average (vis about 2,400 per episode), while 600 corresponds to about one. We left
-  the scene as specified and report the difference. (For non-linear tasks the random MLPs rescale and
-  flip the components, so no hand-written policy is good on average there.)
+  states (tests/test_envs_gaze.py). The gap is the visual term's t_p, read literally ("steps since that
+  person was last seen, taken before this frame"): a face seen in the previous frame has t_p = 1 and earns
+  2 - 1/e = 1.63 per frame in view, where the paper says a face that stays in view earns "close to 1". With
+  t_p one step lower the same policies score 69 and 604 on the 20 tasks (79 and 617 over the task
+  distribution), near the spec's 100 and 600 (`python -m research.experiments.gaze_visual_reading --out
+  research/results/diagnostics/gaze_visual_reading.json`). The env keeps the literal reading, on which every
+  gaze run so far was trained; which one the spec means is open. (For non-linear tasks the random MLPs
+  rescale and flip the components, so no hand-written policy is good on average there.)
 - **Social navigation**: a static robot about 230 is expected; ours earns about 3 on the 20 tasks and
   about 77 expected over the task distribution (the 20-task mean is noisy: the social term is unbounded
   and the weights vary). The component sums explain the gap: goal and social are positive (social about
