@@ -560,11 +560,11 @@ class PEARL(OffPolicyAlgorithm):
         keep_going = True
         with clock.phase("collect"):
             # Tasks short by the same number of steps collect side by side; a task with part of its
-            # initial collection goes on with the same encoder round.
+            # initial collection (fewer steps missing than all) goes on with the same encoder round.
             for n_steps in sorted(set(missing[missing > 0].tolist()), reverse=True):
                 for wave in task_waves(np.flatnonzero(missing == n_steps), width):
-                    for task_index in wave:
-                        if self.replay_buffer.sizes()[task_index] == 0:
+                    if n_steps == self.n_initial_steps:
+                        for task_index in wave:
                             self.replay_buffer.start_encoder_round(int(task_index))
                     keep_going = self._collect(callback, wave, int(n_steps), False, True)
                     if not keep_going:
