@@ -14,7 +14,7 @@ import torch as th
 
 from sb3_pearl.common.tasks import TaskProtocolError, check_task_protocol
 from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, COUNT, SIZE, check_arguments, check_value
-from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
+from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, check_posterior_estimates
 from sb3_pearl_zoo.checkpoints import MODEL_FILE
 from sb3_pearl_zoo.config_file import read_config
 from sb3_pearl_zoo.hyperparams import (
@@ -196,9 +196,7 @@ def resolve_config(
         raise ConfigError(f"Unknown device {device!r}; allowed: {', '.join(DEVICES)}.")
     if device.startswith("cuda") and not th.cuda.is_available():
         raise ConfigError(f"--device {device}: this machine has no CUDA device torch can use; use cpu or auto.")
-    for estimate in (eval_posterior, *eval_also):
-        if estimate not in POSTERIOR_ESTIMATES:
-            raise ConfigError(f"Unknown posterior {estimate!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+    check_posterior_estimates((eval_posterior, *eval_also), ConfigError)
     if eval_also and not spec.is_pearl:
         raise ConfigError(f"--eval-also scores further z estimates of PEARL's meta-test; {algo} has none.")
     if eval_posterior in eval_also or len(set(eval_also)) != len(eval_also):

@@ -78,8 +78,8 @@ def test_a_meta_test_callback_without_tasks_is_refused_when_training_starts(poin
 @pytest.mark.parametrize(
     ("kwargs", "error", "message"),
     [
-        ({"posterior": "prodcut"}, ValueError, r"Unknown posterior \['prodcut'\]; allowed: mean, product"),
-        ({"extra_posteriors": ("mean", "nope")}, ValueError, r"Unknown posterior \['nope'\]"),
+        ({"posterior": "prodcut"}, ValueError, "Unknown posterior 'prodcut'; allowed: mean, product"),
+        ({"extra_posteriors": ("mean", "nope")}, ValueError, "Unknown posterior 'nope'"),
         ({"n_explore_steps": 0}, ValueError, "n_explore_steps must be >= 1: PEARL infers z from them, got 0"),
         ({"n_eval_episodes": 0}, ValueError, "n_eval_episodes must be >= 1, got 0"),
         ({"tasks": []}, ValueError, "tasks is empty"),

@@ -18,7 +18,7 @@ from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.common.atomic_files import savez_atomically
-from sb3_pearl.common.evaluation import POLICY, SUCCESS_SUFFIX, Scores, success_key
+from sb3_pearl.common.evaluation import POLICY, SUCCESS_SUFFIX, Scores, check_meta_test_settings, success_key
 from sb3_pearl.common.tasks import check_task_protocol
 
 
@@ -244,10 +244,7 @@ class MetaTestCallback(IterationCallback):
             raise ValueError(f"eval_freq must be >= 1 (iterations), got {eval_freq}.")
         if n_explore_steps < 0:
             raise ValueError(f"n_explore_steps must be >= 0, got {n_explore_steps}.")
-        if n_eval_episodes < 1:
-            raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
-        if tasks is not None and len(tasks) == 0:
-            raise ValueError("tasks is empty: a meta-test needs at least one task (None: the model's test_tasks).")
+        check_meta_test_settings(n_eval_episodes, tasks)
         check_task_protocol(eval_env)
         self.eval_env = eval_env
         self.eval_freq = eval_freq

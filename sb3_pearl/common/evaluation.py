@@ -94,10 +94,7 @@ def meta_test(
     :param seed: the seed of task 0, or None (unseeded).
     :return: ``{name: (returns, lengths)}``, each of shape ``[len(tasks), n_eval_episodes]``.
     """
-    if n_eval_episodes < 1:
-        raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
-    if len(tasks) == 0:
-        raise ValueError("tasks is empty: a meta-test needs at least one task (e.g. model.test_tasks).")
+    check_meta_test_settings(n_eval_episodes, tasks)
     vec_env = as_monitored_vec_env(env)
     check_task_protocol(vec_env)
     width = vec_env.num_envs
@@ -115,6 +112,14 @@ def meta_test(
             returns[first : first + len(wave)] = wave_returns[: len(wave)]
             lengths[first : first + len(wave)] = wave_lengths[: len(wave)]
     return results
+
+
+def check_meta_test_settings(n_eval_episodes: int, tasks: Sequence[Any] | None) -> None:
+    """Raise a ValueError unless there is at least one evaluation episode and (``tasks`` given) one task."""
+    if n_eval_episodes < 1:
+        raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}.")
+    if tasks is not None and len(tasks) == 0:
+        raise ValueError("tasks is empty: a meta-test needs at least one task (e.g. model.test_tasks).")
 
 
 def as_monitored_vec_env(env: gym.Env | VecEnv) -> VecEnv:

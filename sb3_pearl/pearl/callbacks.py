@@ -10,7 +10,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pearl.common.callbacks import MetaTestCallback
 from sb3_pearl.common.evaluation import Scores
-from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
+from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, check_posterior_estimates
 from sb3_pearl.pearl.evaluation import evaluate_meta_estimates
 
 
@@ -49,9 +49,7 @@ class MetaEvalCallback(MetaTestCallback):
         extra_posteriors: Sequence[str] = (),
     ):
         super().__init__(eval_env, eval_freq, n_explore_steps, n_eval_episodes, tasks, log_path, seed, verbose)
-        unknown = [name for name in (posterior, *extra_posteriors) if name not in POSTERIOR_ESTIMATES]
-        if unknown:
-            raise ValueError(f"Unknown posterior {unknown!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+        check_posterior_estimates((posterior, *extra_posteriors))
         if n_explore_steps < 1:
             raise ValueError(f"n_explore_steps must be >= 1: PEARL infers z from them, got {n_explore_steps}.")
         if posterior in extra_posteriors or len(set(extra_posteriors)) != len(extra_posteriors):

@@ -38,7 +38,7 @@ from sb3_pearl.common.tasks import check_task_protocol, sample_task_sets
 from sb3_pearl.common.validation import PEARL_RULES, check_arguments, check_box_spaces, check_policy_choice
 from sb3_pearl.pearl.buffers import MultiTaskReplayBuffer
 from sb3_pearl.pearl.encoder import ContextEncoder, kl_to_standard_normal, product_of_gaussians
-from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES
+from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, POSTERIOR_ESTIMATES, check_posterior_estimates
 from sb3_pearl.pearl.policies import ContextActor, ContextCritic, ContextPolicy, RBFContextPolicy
 from sb3_pearl.pearl.precision import choose_precision
 
@@ -815,9 +815,9 @@ class PEARL(OffPolicyAlgorithm):
         exploration episode; z is then a draw from the final posterior. ``mean``, ``product`` and
         ``sample`` share one exploration, so they differ only in how z is read from the same context.
         """
-        unknown = [estimate for estimate in estimates if estimate not in POSTERIOR_ESTIMATES]
-        if unknown or not estimates:
-            raise ValueError(f"Unknown posterior {unknown or estimates!r}; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+        if not estimates:
+            raise ValueError(f"No posterior estimate asked for; allowed: {', '.join(POSTERIOR_ESTIMATES)}.")
+        check_posterior_estimates(estimates)
         if "mean" in estimates and self.encoder.aggregation != "product":
             raise ValueError(
                 f"The 'mean' estimate averages per-transition factors, which an encoder with "
