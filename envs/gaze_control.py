@@ -85,6 +85,10 @@ SPEAKER_REWARD = 2.0
 UNSEEN_SPEAKER_PENALTY = -0.5
 MOVEMENT_WEIGHT = 16.0
 MOVEMENT_PENALTIES = ("displacement", "action")
+# How R_vis reads t_p: literally, the steps since the face was last seen before this frame (a face seen in the
+# previous frame has t_p = 1), or one step lower (t_p = 0 there, so a face kept in view earns face_reward - 1,
+# the paper's "close to 1"); docs/environments.md has what each gives the reference policies.
+VISUAL_READINGS = ("literal", "one_step_lower")
 # Oracle task encodings of the non-linear tasks: the MLP's parameters, or the reward it gives at 27 component
 # values (see encoding_grid), which a policy can read without having to emulate the MLP.
 TASK_ENCODINGS = ("weights", "values")
@@ -148,6 +152,9 @@ class GazeControlConfig:
     :param movement_weight: the 16 of ``R_mov``.
     :param movement_penalty: ``"displacement"`` (default) or ``"action"`` (the literal reading).
     :param face_reward: the 2 of ``2 - exp(-t_p)``.
+    :param visual_reading: how ``R_vis`` reads ``t_p``: ``"literal"`` (default; the steps since the face was
+        last seen, before this frame: a face kept in view earns ``2 - exp(-1)`` = 1.63 a frame) or
+        ``"one_step_lower"`` (one step fewer: it earns 1, the paper's "close to 1").
     :param speaker_reward: ``R_aud`` per speaker in the FOV.
     :param unseen_speaker_penalty: ``R_aud`` when people speak but none is in the FOV.
     :param start_head: the head position at reset (default the scene centre).
@@ -173,6 +180,7 @@ class GazeControlConfig:
     movement_weight: float = MOVEMENT_WEIGHT
     movement_penalty: str = "displacement"
     face_reward: float = FACE_REWARD
+    visual_reading: str = "literal"
     speaker_reward: float = SPEAKER_REWARD
     unseen_speaker_penalty: float = UNSEEN_SPEAKER_PENALTY
     start_head: tuple[float, float] | None = None
@@ -209,6 +217,7 @@ class GazeControlConfig:
             movement_weight=finite_number("movement_weight", self.movement_weight, 0),
             movement_penalty=one_of("movement_penalty", self.movement_penalty, MOVEMENT_PENALTIES),
             face_reward=finite_number("face_reward", self.face_reward),
+            visual_reading=one_of("visual_reading", self.visual_reading, VISUAL_READINGS),
             speaker_reward=finite_number("speaker_reward", self.speaker_reward),
             unseen_speaker_penalty=finite_number("unseen_speaker_penalty", self.unseen_speaker_penalty),
             start_head=point_in_box(
@@ -313,6 +322,8 @@ class _GazeControlBase(gym.Env):
         self.movement_weight = config.movement_weight
         self.movement_penalty = config.movement_penalty
         self.face_reward = config.face_reward
+        # t_p as R_vis reads it is the steps since the face was last seen, minus this offset.
+        self._visual_offset = 1.0 if config.visual_reading == "one_step_lower" else 0.0
         self.speaker_reward = config.speaker_reward
         self.unseen_speaker_penalty = config.unseen_speaker_penalty
         # The head (FOV centre) is clipped so that the whole FOV stays in the scene.
@@ -424,7 +435,7 @@ class _GazeControlBase(gym.Env):
         in_view = self.faces_in_view()
         components = gaze_reward_components(
             in_view,
-            self._step_count - self._last_seen,
+            self._step_count - self._last_seen - self._visual_offset,
             self._speaking,
             movement,
             self.movement_weight,
@@ -522,6 +533,7 @@ _DOCSTRING_COMMON = """
 
     - ``vis``: sum over faces in the FOV of ``2 - exp(-t_p)``, ``t_p`` the steps since person ``p`` was last
       in view before this frame (never seen: ``+2``). Faces in view at ``reset`` count as seen at step 0.
+      ``visual_reading="one_step_lower"``: ``t_p`` one step fewer (a face kept in view earns 1, not 1.63).
     - ``aud``: 0 if nobody speaks, -0.5 if nobody speaking is in the FOV, else 2 per speaker in the FOV.
     - ``mov``: ``-16 |displacement of c|`` (``movement_penalty="action"``: ``-16 |a|``, the paper's literal
       reading).
@@ -695,12 +707,13 @@ class GazeControlNonLinearEnv(_GazeControlBase):
 def encoding_grid(config: GazeControlNonLinearConfig) -> tuple[tuple[float, float, float], ...]:
     """The 27 (vis, aud, mov) points of the ``"values"`` task encoding, from the env's reward constants.
 
-    vis: no face in view, one kept in view (``face_reward - exp(-1)``: seen the step before), two; aud: an
+    vis: no face in view, one kept in view (``face_reward - exp(-1)``: seen the step before; ``face_reward - 1``
+    with ``visual_reading="one_step_lower"``), two; aud: an
     unseen speaker, nobody speaking, one speaker in view; mov: none, ``SOME_MOVEMENT`` of a full pan, a full
     pan (``movement_weight`` times ``pan_step`` with the displacement penalty, times 1 with the action one).
     With the default constants: vis 0, 1.63, 3.26; aud -0.5, 0, 2; mov 0, -1.02, -2.56.
     """
-    face = config.face_reward - math.exp(-1.0)
+    face = config.face_reward - math.exp(-1.0 if config.visual_reading == "literal" else 0.0)
     full_pan = config.movement_weight * (config.pan_step if config.movement_penalty == "displacement" else 1.0)
     return tuple(
         itertools.product(

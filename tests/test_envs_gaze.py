@@ -65,6 +65,33 @@ def test_a_face_in_view_last_seen_3_steps_ago_gives_2_minus_exp_minus_3():
     assert info["reward_components"]["vis"] == pytest.approx(2 - np.exp(-1))
 
 
+def test_the_one_step_lower_reading_pays_1_for_a_face_kept_in_view():
+    env = still_env(visual_reading="one_step_lower")
+    env.place_people([[1.0, 0.55], [1.1, 0.6]], steps_since_seen=[3, np.inf], head=(1.0, 0.5))
+    _, _, _, _, info = env.step(NO_ACTION)
+    assert info["reward_components"]["vis"] == pytest.approx((2 - np.exp(-2)) + 2.0)  # never seen: still 2
+    _, _, _, _, info = env.step(NO_ACTION)  # both seen on the previous frame: t_p = 0
+    assert info["reward_components"]["vis"] == pytest.approx(2 * 1.0)
+    literal = still_env()
+    literal.place_people([[1.0, 0.55], [1.1, 0.6]], steps_since_seen=[3, np.inf], head=(1.0, 0.5))
+    literal.step(NO_ACTION)
+    _, _, _, _, info = literal.step(NO_ACTION)
+    assert info["reward_components"]["vis"] == pytest.approx(2 * (2 - np.exp(-1)))
+
+
+def test_a_face_in_view_at_reset_pays_1_on_the_first_step_with_the_one_step_lower_reading():
+    readings = {}
+    for reading in ("literal", "one_step_lower"):
+        env = GazeControlEnv(**STILL_SPEAKERS, visual_reading=reading, start_head=(1.0, 0.7))
+        env.reset(seed=3)
+        faces_in_view = int(env.faces_in_view().sum())
+        _, _, _, _, info = env.step(NO_ACTION)
+        readings[reading] = info["reward_components"]["vis"]
+    assert faces_in_view > 0
+    assert readings["literal"] == pytest.approx(faces_in_view * (2 - np.exp(-1)))
+    assert readings["one_step_lower"] == pytest.approx(faces_in_view * 1.0)
+
+
 def test_a_never_seen_face_gives_2_and_faces_outside_give_nothing():
     env = still_env()
     env.place_people([[1.0, 0.55], [1.5, 0.55]], head=(1.0, 0.5))
@@ -216,6 +243,7 @@ def test_non_linear_set_task_checks_the_layer_shapes():
         ({"walk_probability": 1.5}, "walk_probability"),
         ({"landmark_grid": (0, 7)}, "landmark_grid"),
         ({"movement_penalty": "norm"}, "movement_penalty"),
+        ({"visual_reading": "paper"}, "visual_reading must be one of literal, one_step_lower, got 'paper'"),
         ({"start_head": (0.0, 0.0)}, "start_head"),
         ({"skeleton_template": np.zeros((17, 2))}, "skeleton_template"),
         ({"skeleton_template": "nose"}, "skeleton_template"),
@@ -285,6 +313,7 @@ DOCUMENTED_DEFAULTS = {
     "movement_weight": 16.0,
     "movement_penalty": "displacement",
     "face_reward": 2.0,
+    "visual_reading": "literal",
     "speaker_reward": 2.0,
     "unseen_speaker_penalty": -0.5,
     "start_head": None,
@@ -377,6 +406,8 @@ def test_the_encoding_grid_is_the_scenes_component_levels():
     np.testing.assert_allclose(np.unique(grid[:, 2]), [-16 * 0.16, -0.4 * 16 * 0.16, 0.0])
     literal = np.array(GazeControlNonLinearEnv(task_encoding="values", movement_penalty="action").encoding_grid)
     np.testing.assert_allclose(np.unique(literal[:, 2]), [-16.0, -6.4, 0.0])  # |a| = 1 costs 16
+    lower = np.array(GazeControlNonLinearEnv(task_encoding="values", visual_reading="one_step_lower").encoding_grid)
+    np.testing.assert_allclose(np.unique(lower[:, 0]), [0.0, 1.0, 2.0])  # a face kept in view earns 1
 
 
 def test_the_values_encoding_is_the_tasks_reward_on_the_encoding_grid_on_a_log_scale():

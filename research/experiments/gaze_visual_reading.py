@@ -7,8 +7,8 @@ view earns "close to 1", which is t_p = 0 for a face seen in the previous frame 
 spec's scale lines (a static head about 100, a speaker tracker about 600) decide between them only through
 returns, so this probe measures both: the static head and the speaker tracker of
 ``research/scripts/reference_policies.py`` on the 20 meta-test tasks and the visual, audio and movement sums of
-their episodes, with the env as it is and with the visual term's t_p one step lower (the env's
-``gaze_reward_components`` wrapped for the run; nothing else changes).
+their episodes, with the env's two readings: ``visual_reading="literal"`` (the default, on which every gaze
+run is trained) and ``"one_step_lower"`` (nothing else changes).
 
     python -m research.experiments.gaze_visual_reading --out research/results/diagnostics/gaze_visual_reading.json
 
@@ -20,54 +20,36 @@ Dirichlet(1, 1, 1) weights, as docs/environments.md reports it.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import pathlib
-from collections.abc import Iterator
 
 import gymnasium as gym
 import numpy as np
 
 import envs  # noqa: F401  (registers SocialRL/*-v0)
-from envs import gaze_control
 from research.scripts.reference_policies import N_TEST_TASKS, evaluate, gaze_tracker, still_policy
 from sb3_pearl.common.tasks import derive_task_seeds
 
 ENV_ID = "SocialRL/GazeControl-v0"
 POLICIES = {"static head": still_policy, "speaker tracker": gaze_tracker}
-
-
-@contextlib.contextmanager
-def visual_steps_one_lower() -> Iterator[None]:
-    """While active, the env's visual term reads t_p one step lower: 0 for a face seen in the previous frame."""
-    literal = gaze_control.gaze_reward_components
-
-    def paper_reading(face_in_view, steps_since_seen, *args, **kwargs):
-        return literal(face_in_view, np.asarray(steps_since_seen, dtype=np.float64) - 1.0, *args, **kwargs)
-
-    gaze_control.gaze_reward_components = paper_reading
-    try:
-        yield
-    finally:
-        gaze_control.gaze_reward_components = literal
+# The results' labels (kept from the first run of this probe) and the env's visual_reading for each.
+READINGS = {"literal (the env)": "literal", "t_p one step lower (the paper's)": "one_step_lower"}
 
 
 def measure() -> dict[str, dict[str, dict[str, float]]]:
     """``{reading: {policy: {"return": mean over tasks, "over the simplex": ..., component sums}}}``."""
     tasks = gym.make(ENV_ID).unwrapped.sample_tasks(N_TEST_TASKS, seed=derive_task_seeds(0)[1])
-    readings = {"literal (the env)": contextlib.nullcontext, "t_p one step lower (the paper's)": visual_steps_one_lower}
     results: dict[str, dict[str, dict[str, float]]] = {}
-    for reading, context in readings.items():
-        results[reading] = {}
-        with context():
-            for name, policy in POLICIES.items():
-                returns, sums = evaluate(ENV_ID, policy, tasks)
-                components = {key: float(value) for key, value in sums.items()}
-                results[reading][name] = {
-                    "return": float(returns.mean()),
-                    "over the simplex": float(np.mean(list(components.values()))),
-                    **components,
-                }
+    for label, reading in READINGS.items():
+        results[label] = {}
+        for name, policy in POLICIES.items():
+            returns, sums = evaluate(ENV_ID, policy, tasks, env_kwargs={"visual_reading": reading})
+            components = {key: float(value) for key, value in sums.items()}
+            results[label][name] = {
+                "return": float(returns.mean()),
+                "over the simplex": float(np.mean(list(components.values()))),
+                **components,
+            }
     return results
 
 

@@ -155,9 +155,14 @@ def task_aware_choice(returns: dict[str, np.ndarray]) -> np.ndarray:
     return np.max(np.stack(list(returns.values())), axis=0)
 
 
-def evaluate(env_id: str, policy: Policy, tasks: list) -> tuple[np.ndarray, dict[str, float]]:
-    """One episode per task; returns the episode returns and the mean per-episode sum of each component."""
-    env = gym.make(env_id)
+def evaluate(
+    env_id: str, policy: Policy, tasks: list, env_kwargs: dict | None = None
+) -> tuple[np.ndarray, dict[str, float]]:
+    """One episode per task; returns the episode returns and the mean per-episode sum of each component.
+
+    ``env_kwargs`` go to ``gym.make`` (the env's constructor arguments, e.g. gaze's ``visual_reading``).
+    """
+    env = gym.make(env_id, **(env_kwargs or {}))
     rng = np.random.default_rng(0)
     returns, component_sums = [], {}
     for index, task in enumerate(tasks):
