@@ -14,6 +14,7 @@ import torch as th
 
 from sb3_pearl.common.tasks import TaskProtocolError, check_task_protocol
 from sb3_pearl.common.validation import CONTEXT_POLICY_RULES, COUNT, SIZE, check_arguments, check_value
+from sb3_pearl.pearl import PEARL
 from sb3_pearl.pearl.estimates import DEFAULT_POSTERIOR, check_posterior_estimates
 from sb3_pearl_zoo.checkpoints import MODEL_FILE
 from sb3_pearl_zoo.config_file import read_config
@@ -280,11 +281,20 @@ def resolve_config(
     return config
 
 
-ENCODER_SHAPING_KEYS = ("latent_dim", "use_next_obs_in_context")
-# policy_kwargs that shape the encoder, with the value that their absence means.
-ENCODER_SHAPING_POLICY_KWARGS = {"encoder_net_arch": None, "context_aggregation": "product"}
-# Hyperparameters that change how the encoder reads its context, with the value that their absence means.
-ENCODER_READING_KEYS = {"normalize_context_rewards": False}
+# What makes two PEARL encoders the same: hyperparameters that shape the encoder or change how it reads its
+# context (absent, each is PEARL's own default), and policy_kwargs with the value that their absence means.
+ENCODER_HYPERPARAMS = ("latent_dim", "use_next_obs_in_context", "normalize_context_rewards")
+ENCODER_POLICY_KWARGS = {"encoder_net_arch": None, "context_aggregation": "product"}
+
+
+def encoder_settings(hyperparams: dict[str, Any]) -> dict[str, Any]:
+    """The encoder settings of a PEARL run's ``hyperparams``, absent ones filled with their defaults, so that a
+    run that states a default and one that leaves it out compare equal."""
+    defaults = inspect.signature(PEARL).parameters
+    settings = {key: hyperparams.get(key, defaults[key].default) for key in ENCODER_HYPERPARAMS}
+    policy_kwargs = hyperparams.get("policy_kwargs") or {}
+    settings.update({key: policy_kwargs.get(key, default) for key, default in ENCODER_POLICY_KWARGS.items()})
+    return plain(settings)
 
 
 def check_encoder_source(
@@ -299,15 +309,8 @@ def check_encoder_source(
         raise ConfigError(f"--frozen-encoder needs a PEARL run; {run_dir} is a {source.algo} run.")
     if source.env_id != env_id:
         raise ConfigError(f"--frozen-encoder: {run_dir} was trained on {source.env_id}, this run is on {env_id}.")
-    ours = {key: hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
-    theirs = {key: source.hyperparams.get(key) for key in ENCODER_SHAPING_KEYS}
-    for key, default in ENCODER_SHAPING_POLICY_KWARGS.items():
-        ours[key] = hyperparams.get("policy_kwargs", {}).get(key, default)
-        theirs[key] = source.hyperparams["policy_kwargs"].get(key, default)
-    for key, default in ENCODER_READING_KEYS.items():
-        ours[key] = hyperparams.get(key, default)
-        theirs[key] = source.hyperparams.get(key, default)
-    if plain(ours) != plain(theirs):
+    ours, theirs = encoder_settings(hyperparams), encoder_settings(source.hyperparams)
+    if ours != theirs:
         raise ConfigError(
             f"--frozen-encoder: the encoder of {run_dir} has {theirs}, this run's would have {ours}; they must match."
         )

@@ -22,6 +22,7 @@ from sb3_pearl import PEARL
 from sb3_pearl.maml_ppo import MAMLPPO
 from sb3_pearl.pearl.latent_transforms import DEFAULT_N_RBF
 from sb3_pearl.rl2 import RL2
+from sb3_pearl_zoo.config import encoder_settings
 from sb3_pearl_zoo.config_file import this_cpu
 from sb3_pearl_zoo.experiment import (
     ALGORITHMS,
@@ -97,6 +98,23 @@ def test_frozen_encoder_run_copies_and_keeps_the_sources_encoder(tmp_path):
     labels = [line.get_label() for line in plots.frozen_encoder_figure(tmp_path / "frozen", ENV_ID).axes[0].get_lines()]
     # Run folder 1 is the frozen-encoder run, folder 2 the ordinary one.
     assert labels == ["PEARL on RBF-PEARL's frozen encoder (n=1)", "PEARL (n=1)"]
+
+
+def test_encoder_settings_read_an_absent_setting_as_its_default():
+    stated = {"latent_dim": 5, "use_next_obs_in_context": False, "policy_kwargs": {"context_aggregation": "product"}}
+    assert (
+        encoder_settings(stated)
+        == encoder_settings({})
+        == {
+            "latent_dim": 5,
+            "use_next_obs_in_context": False,
+            "normalize_context_rewards": False,
+            "encoder_net_arch": None,
+            "context_aggregation": "product",
+        }
+    )
+    assert encoder_settings({"latent_dim": 3}) != encoder_settings({})
+    assert encoder_settings({"policy_kwargs": {"encoder_net_arch": (64, 64)}})["encoder_net_arch"] == [64, 64]
 
 
 @pytest.mark.parametrize(
