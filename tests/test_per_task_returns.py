@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from research.experiments.per_task_returns import describe, final_task_returns
+from research.experiments.per_task_returns import describe, final_task_returns, split_means
 
 
 def test_a_tasks_score_is_its_final_or_its_last_n_meta_tests_mean(tmp_path):
@@ -29,3 +29,10 @@ def test_tasks_are_described_by_their_weights_or_their_name():
     assert describe(np.array([0.5, 0.25])) == "(0.50, 0.25)"
     assert describe(("test", 7)) == "('test', 7)"
     assert describe({"goal": 1}) == "dict"
+
+
+def test_split_means_average_each_side_of_the_threshold():
+    returns, weights = np.array([1.0, 2.0, 3.0, 10.0]), np.array([0.1, 0.5, 0.3, 0.7])
+    assert split_means(returns, weights, 0.3) == (5.0, 1.0)  # 0.3 itself counts as high
+    with pytest.raises(SystemExit, match="every task on one side"):
+        split_means(returns, weights, 0.8)

@@ -5,9 +5,12 @@ Every algorithm here meets the same test tasks from the same start states, so th
 task; with convex-weight tasks (linear gaze, social navigation) the weights show where one method wins.
 ``--last N`` averages each task over the run's last N meta-tests; ``--score success`` reads the success
 rate (``task_successes``, envs that report success) and adds, per run, how many tasks were never and always
-reached. Prints a Markdown table (and writes it with ``--out``).
+reached. ``--split-weight K T`` adds each run's mean over the tasks whose weight ``K`` is at least ``T`` and over
+the others (convex-weight tasks), to show on which part of the family a method gains. Prints a Markdown table
+(and writes it with ``--out``).
 
-    python -m research.experiments.per_task_returns RUN_DIR [RUN_DIR ...] [--score success] [--last 5] [--out FILE]
+    python -m research.experiments.per_task_returns RUN_DIR [RUN_DIR ...] [--score success] [--last 5]
+        [--split-weight K T] [--out FILE]
 """
 
 from __future__ import annotations
@@ -43,12 +46,26 @@ def describe(task) -> str:
     return type(task).__name__
 
 
+def split_means(returns: np.ndarray, weights: np.ndarray, threshold: float) -> tuple[float, float]:
+    """The mean of ``returns`` over the tasks whose ``weights`` are at least ``threshold``, and over the rest."""
+    high = np.asarray(weights) >= threshold
+    if high.all() or not high.any():
+        raise SystemExit(f"--split-weight {threshold:g} puts every task on one side; pick a threshold between them.")
+    return float(returns[high].mean()), float(returns[~high].mean())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
     parser.add_argument("--out", type=pathlib.Path, help="Markdown file to write")
     parser.add_argument("--score", choices=sorted(SCORE_KEYS), default="return", help="what to read per task")
     parser.add_argument("--last", type=int, default=1, help="average over the last N meta-tests (1: the final)")
+    parser.add_argument(
+        "--split-weight",
+        nargs=2,
+        metavar=("K", "T"),
+        help="also the mean over the tasks whose weight K (0-based) is >= T, and over the others",
+    )
     args = parser.parse_args()
     if args.last < 1:
         parser.error("--last must be >= 1")
@@ -69,6 +86,17 @@ def main() -> None:
     if args.score == "success":
         lines.append(f"| never reached | | {' | '.join(str(int((values == 0).sum())) for values in returns)} |")
         lines.append(f"| always reached | | {' | '.join(str(int((values == 1).sum())) for values in returns)} |")
+    if args.split_weight is not None:
+        try:
+            index, threshold = int(args.split_weight[0]), float(args.split_weight[1])
+            weights = np.array([np.asarray(task, dtype=float)[index] for task in tests])
+        except (ValueError, TypeError, IndexError):
+            parser.error(f"--split-weight needs a weight index of these tasks and a number, got {args.split_weight}")
+        splits = [split_means(values, weights, threshold) for values in returns]
+        n_high = int((weights >= threshold).sum())
+        labels = (f"weight {index} >= {threshold:g} ({n_high} tasks)", f"the other {n_tasks - n_high}")
+        for side, label in enumerate(labels):
+            lines.append(f"| {label} | | {' | '.join(f'{split[side]:.{digits}f}' for split in splits)} |")
     table = "\n".join(lines)
     print(table)
     if args.out is not None:
