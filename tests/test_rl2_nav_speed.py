@@ -1,4 +1,4 @@
-"""rl2_nav_speed: the speed recorder's per-episode lists and the split of the tasks by velocity weight."""
+"""rl2_nav_speed: the speed recorder's per-episode lists (the split of the tasks is per_task_returns' split_means)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import envs  # noqa: F401  (registers SocialRL/*)
-from research.experiments.rl2_nav_speed import SpeedRecorder, split_speeds
+from research.experiments.rl2_nav_speed import SpeedRecorder
 
 
 def test_the_recorder_keeps_each_episodes_commanded_speed_in_metres_per_second():
@@ -19,10 +19,3 @@ def test_the_recorder_keeps_each_episodes_commanded_speed_in_metres_per_second()
     recorder.reset(seed=1)
     recorder.step(np.zeros(2, dtype=np.float32))
     assert recorder.episodes == [[pytest.approx(0.5 * top_speed), pytest.approx(top_speed)], [0.0]]
-
-
-def test_split_speeds_average_each_side_of_the_weight():
-    weights, speeds = np.array([0.7, 0.1, 0.25, 0.0]), np.array([0.1, 0.5, 0.3, 0.7])
-    assert split_speeds(weights, speeds, 0.25) == (pytest.approx(0.2), pytest.approx(0.6))
-    with pytest.raises(SystemExit, match="every task on one side"):
-        split_speeds(weights, speeds, 0.9)

@@ -50,7 +50,7 @@ def split_means(returns: np.ndarray, weights: np.ndarray, threshold: float) -> t
     """The mean of ``returns`` over the tasks whose ``weights`` are at least ``threshold``, and over the rest."""
     high = np.asarray(weights) >= threshold
     if high.all() or not high.any():
-        raise SystemExit(f"--split-weight {threshold:g} puts every task on one side; pick a threshold between them.")
+        raise SystemExit(f"A split at {threshold:g} puts every task on one side; pick a weight between the tasks'.")
     return float(returns[high].mean()), float(returns[~high].mean())
 
 

@@ -28,6 +28,7 @@ from scipy.stats import spearmanr
 
 import envs  # noqa: F401  (registers SocialRL/*)
 from envs.social_navigation import COMPONENT_NAMES
+from research.experiments.per_task_returns import split_means
 from sb3_pearl.rl2 import RL2, evaluate_rl2
 from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
 
@@ -73,14 +74,6 @@ def evaluation_speeds(run_dir: pathlib.Path) -> tuple[np.ndarray, np.ndarray, np
     return weights, np.array(speeds), np.array(returns)
 
 
-def split_speeds(weights: np.ndarray, speeds: np.ndarray, threshold: float) -> tuple[float, float]:
-    """Mean |v| over the tasks with a velocity weight of at least ``threshold``, and over the others."""
-    high = weights >= threshold
-    if high.all() or not high.any():
-        raise SystemExit(f"--split {threshold:g} puts every task on one side; pick a weight between them.")
-    return float(speeds[high].mean()), float(speeds[~high].mean())
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", nargs="+", type=pathlib.Path)
@@ -97,7 +90,7 @@ def main() -> None:
         lines.append(f"| {index} | {weights[index]:.2f} | {cells} |")
     lines.append(f"| mean | | {' | '.join(f'{s.mean():.2f} | {r.mean():.1f}' for _, s, r in results)} |")
     mean_speeds = np.mean([speeds for _, speeds, _ in results], axis=0)
-    high, low = split_speeds(weights, mean_speeds, args.split)
+    high, low = split_means(mean_speeds, weights, args.split)
     n_high = int((weights >= args.split).sum())
     correlation = spearmanr(weights, mean_speeds).statistic
     summary = (
