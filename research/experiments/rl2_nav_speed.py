@@ -7,9 +7,9 @@ term is ``-exp(|v|) * closeness`` for the human that faces the robot most, so st
 replays each RL2 run's final model through the meta-test exactly as its evaluations ran it
 (:func:`sb3_pearl.rl2.evaluate_rl2`, task ``i`` from ``reset(seed=EVAL_SEED + i)``, exploration then one
 deterministic episode), records the linear speed it commands in the evaluation episode, and prints per test
-task the velocity weight, the mean |v| (m/s) of each run and the replayed return, then the rank correlation
-over the tasks between the velocity weight and the runs' mean |v|, and the mean |v| on the tasks with a
-velocity weight of at least ``--split`` and on the others.
+task the velocity weight, the mean |v| (m/s) of each run and the replayed return; then, over the tasks, the
+correlation (Pearson, as ``nav_speed_probe`` reports it) between the velocity weight and the runs' mean |v|,
+and the mean |v| on the tasks with a velocity weight of at least ``--split`` and on the others.
 
     python -m research.experiments.rl2_nav_speed RUN_DIR [RUN_DIR ...] --split 0.25 \
         --out research/results/diagnostics/rl2_nav_speed.md
@@ -24,13 +24,13 @@ import pathlib
 
 import gymnasium as gym
 import numpy as np
-from scipy.stats import spearmanr
 
 import envs  # noqa: F401  (registers SocialRL/*)
 from envs.social_navigation import COMPONENT_NAMES
 from research.experiments.per_task_returns import split_means
 from sb3_pearl.rl2 import RL2, evaluate_rl2
 from sb3_pearl_zoo.experiment import EVAL_SEED, read_config
+from sb3_pearl_zoo.run_config import RunConfig
 
 ENV_ID = "SocialRL/SocialNavigation-v0"
 VELOCITY = COMPONENT_NAMES.index("velocity")
@@ -52,14 +52,9 @@ class SpeedRecorder(gym.Wrapper):
         self.episodes[-1].append(abs(linear) * float(self.env.unwrapped.max_velocities[1]))
         return self.env.step(action)
 
-    def set_task(self, task) -> None:
-        """Set the task on the unwrapped env (the meta-test sets each test task through the wrappers)."""
-        self.env.unwrapped.set_task(task)
 
-
-def evaluation_speeds(run_dir: pathlib.Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per test task of the run: its velocity weight, the evaluation episode's mean |v| and its return."""
-    config = read_config(run_dir)
+def evaluation_speeds(run_dir: pathlib.Path, config: RunConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per test task of the run (``config``: its config): velocity weight, evaluation episode's mean |v|, return."""
     if config.env_id != ENV_ID or config.algo != "rl2":
         raise SystemExit(f"{run_dir} is a {config.algo} run on {config.env_id}; this probe reads rl2 on {ENV_ID}.")
     model = RL2.load(run_dir / "model.zip", device="cpu")
@@ -80,9 +75,10 @@ def main() -> None:
     parser.add_argument("--split", type=float, default=0.25, help="velocity weight that splits the tasks")
     parser.add_argument("--out", type=pathlib.Path, help="Markdown file to write")
     args = parser.parse_args()
-    results = [evaluation_speeds(run_dir) for run_dir in args.run_dirs]
+    configs = [read_config(run_dir) for run_dir in args.run_dirs]
+    results = [evaluation_speeds(run_dir, config) for run_dir, config in zip(args.run_dirs, configs, strict=True)]
     weights = results[0][0]
-    names = [f"{read_config(run_dir).algo} s{read_config(run_dir).seed}" for run_dir in args.run_dirs]
+    names = [f"{config.algo} s{config.seed}" for config in configs]
     header = " | ".join(f"{name} mean abs(v) | {name} return" for name in names)
     lines = [f"| task | w_velocity | {header} |", f"|---|---|{'---|---|' * len(names)}"]
     for index in np.argsort(-weights):
@@ -92,10 +88,10 @@ def main() -> None:
     mean_speeds = np.mean([speeds for _, speeds, _ in results], axis=0)
     high, low = split_means(mean_speeds, weights, args.split)
     n_high = int((weights >= args.split).sum())
-    correlation = spearmanr(weights, mean_speeds).statistic
+    correlation = np.corrcoef(weights, mean_speeds)[0, 1]
     summary = (
-        f"\nOver the runs: Spearman(w_velocity, mean abs(v)) {correlation:.2f}; mean abs(v) {high:.2f} m/s on the "
-        f"{n_high} tasks with w_velocity >= {args.split:g}, {low:.2f} on the other {len(weights) - n_high}."
+        f"\nOver the runs: correlation of w_velocity and mean abs(v) {correlation:.2f}; mean abs(v) {high:.2f} m/s "
+        f"on the {n_high} tasks with w_velocity >= {args.split:g}, {low:.2f} on the other {len(weights) - n_high}."
     )
     text = "\n".join(lines) + "\n" + summary
     print(text)
