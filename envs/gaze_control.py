@@ -85,10 +85,12 @@ SPEAKER_REWARD = 2.0
 UNSEEN_SPEAKER_PENALTY = -0.5
 MOVEMENT_WEIGHT = 16.0
 MOVEMENT_PENALTIES = ("displacement", "action")
-# How R_vis reads t_p: literally, the steps since the face was last seen before this frame (a face seen in the
-# previous frame has t_p = 1), or one step lower (t_p = 0 there, so a face kept in view earns face_reward - 1,
-# the paper's "close to 1"); docs/environments.md has what each gives the reference policies.
-VISUAL_READINGS = ("literal", "one_step_lower")
+# How R_vis reads t_p, as the steps subtracted from "steps since the face was last seen, before this frame":
+# literally (a face seen in the previous frame has t_p = 1), or one step lower (t_p = 0 there, so a face kept in
+# view earns face_reward - 1, the paper's "close to 1"); docs/environments.md has what each gives the reference
+# policies.
+VISUAL_OFFSETS = {"literal": 0.0, "one_step_lower": 1.0}
+VISUAL_READINGS = tuple(VISUAL_OFFSETS)
 # Oracle task encodings of the non-linear tasks: the MLP's parameters, or the reward it gives at 27 component
 # values (see encoding_grid), which a policy can read without having to emulate the MLP.
 TASK_ENCODINGS = ("weights", "values")
@@ -322,8 +324,7 @@ class _GazeControlBase(gym.Env):
         self.movement_weight = config.movement_weight
         self.movement_penalty = config.movement_penalty
         self.face_reward = config.face_reward
-        # t_p as R_vis reads it is the steps since the face was last seen, minus this offset.
-        self._visual_offset = 1.0 if config.visual_reading == "one_step_lower" else 0.0
+        self._visual_offset = VISUAL_OFFSETS[config.visual_reading]
         self.speaker_reward = config.speaker_reward
         self.unseen_speaker_penalty = config.unseen_speaker_penalty
         # The head (FOV centre) is clipped so that the whole FOV stays in the scene.
@@ -713,7 +714,7 @@ def encoding_grid(config: GazeControlNonLinearConfig) -> tuple[tuple[float, floa
     pan (``movement_weight`` times ``pan_step`` with the displacement penalty, times 1 with the action one).
     With the default constants: vis 0, 1.63, 3.26; aud -0.5, 0, 2; mov 0, -1.02, -2.56.
     """
-    face = config.face_reward - math.exp(-1.0 if config.visual_reading == "literal" else 0.0)
+    face = config.face_reward - math.exp(-(1.0 - VISUAL_OFFSETS[config.visual_reading]))
     full_pan = config.movement_weight * (config.pan_step if config.movement_penalty == "displacement" else 1.0)
     return tuple(
         itertools.product(
